@@ -1,0 +1,536 @@
+"""Robot loading: a URDF or an example-robot-data name -> a Pinocchio serial-arm model.
+
+:func:`load_robot` is the single entry point.  It checks the description before Pinocchio
+sees it (so that a bad file gets a message naming the file, link or joint), builds the
+Pinocchio model, locks the joints that take no part in the motion (``locked_joints``, e.g.
+the Panda's fingers), checks that what moves is one serial chain carrying the payload frame,
+and reads the joint limits.
+
+Joint coordinates
+-----------------
+loadcap uses one coordinate per degree of freedom everywhere (``theta``: radians for
+revolute and continuous joints, metres for prismatic ones).  Pinocchio stores a continuous
+joint as ``(cos, sin)``; :meth:`Robot.configuration` and :meth:`Robot.coordinates` convert.
+The tangent space is the same for both, so Pinocchio's derivatives are derivatives with
+respect to ``theta``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import FrameNotFound, InputError, LimitError, ModelError
+
+#: A limit at or beyond this magnitude is treated as "not given" (URDF writers use 1e308,
+#: 1e30, 1e10 or inf for "no limit").
+ABSURD_LIMIT = 1e9
+
+JOINT_KINDS = ("revolute", "continuous", "prismatic")
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Joint limits, one entry per degree of freedom.
+
+    Attributes
+    ----------
+    lower, upper : (n,) arrays
+        Position range (rad or m); ``-inf``/``inf`` for continuous joints.
+    velocity : (n,) array
+        Largest speed (rad/s or m/s).
+    effort : (n,) array
+        Largest torque or force (N m or N).
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+
+    def to_dict(self) -> dict:
+        return {k: [float(x) for x in getattr(self, k)] for k in ("lower", "upper", "velocity", "effort")}
+
+
+@dataclass
+class Robot:
+    """A serial arm ready for dynamics.
+
+    Attributes
+    ----------
+    name : str
+        The robot's name (URDF ``<robot name>`` or the example-robot-data name).
+    urdf_path : Path
+        The URDF file it was built from.
+    model : pinocchio.Model
+        The reduced model (locked joints removed), *without* any payload.
+    joint_names : list of str
+        The moving joints, root to tip; one degree of freedom each.
+    joint_kinds : list of str
+        ``"revolute"``, ``"continuous"`` or ``"prismatic"`` for each moving joint.
+    payload_frame : str
+        Name of the Pinocchio frame that carries the payload.
+    limits : JointLimits
+        Limits read from the URDF, replaced by the ones given to :func:`load_robot`.
+    limit_problems : list of str
+        Limits that are missing or absurd (0, inf, 1e308); the actuator models refuse to
+        use them and say which.
+    locked_joints : dict
+        Joint name -> value (rad or m) of the joints removed from the motion.
+    source : str
+        What :func:`load_robot` was given (a path or a name), to rebuild the robot elsewhere.
+    """
+
+    name: str
+    urdf_path: Path
+    model: pin.Model
+    joint_names: list[str]
+    joint_kinds: list[str]
+    payload_frame: str
+    limits: JointLimits
+    limit_problems: list[str] = field(default_factory=list)
+    locked_joints: dict[str, float] = field(default_factory=dict)
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        self.data = self.model.createData()
+        self.payload_frame_id = self.model.getFrameId(self.payload_frame)
+        frame = self.model.frames[self.payload_frame_id]
+        self.payload_joint_id = int(frame.parentJoint)
+        #: placement of the payload frame in its parent joint's frame
+        self.payload_placement = frame.placement.copy()
+        self._continuous = [
+            (int(self.model.joints[j].idx_q), int(self.model.joints[j].idx_v))
+            for j in range(1, self.model.njoints)
+            if self.model.joints[j].nq == 2
+        ]
+
+    @property
+    def nv(self) -> int:
+        """Number of degrees of freedom."""
+        return int(self.model.nv)
+
+    def configuration(self, theta: np.ndarray) -> np.ndarray:
+        """Pinocchio configuration ``(nq,)`` of joint coordinates ``theta`` ``(n,)``."""
+        theta = np.asarray(theta, dtype=float)
+        if not self._continuous:
+            return theta.copy()
+        q = np.empty(self.model.nq)
+        for j in range(1, self.model.njoints):
+            jm = self.model.joints[j]
+            if jm.nq == 2:
+                q[jm.idx_q] = math.cos(theta[jm.idx_v])
+                q[jm.idx_q + 1] = math.sin(theta[jm.idx_v])
+            else:
+                q[jm.idx_q] = theta[jm.idx_v]
+        return q
+
+    def coordinates(self, q: np.ndarray) -> np.ndarray:
+        """Joint coordinates ``(n,)`` of a Pinocchio configuration ``q`` ``(nq,)``."""
+        q = np.asarray(q, dtype=float)
+        if not self._continuous:
+            return q.copy()
+        theta = np.empty(self.nv)
+        for j in range(1, self.model.njoints):
+            jm = self.model.joints[j]
+            if jm.nq == 2:
+                theta[jm.idx_v] = math.atan2(q[jm.idx_q + 1], q[jm.idx_q])
+            else:
+                theta[jm.idx_v] = q[jm.idx_q]
+        return theta
+
+    def frame_position(self, theta: np.ndarray, frame: str | None = None) -> np.ndarray:
+        """World position ``(3,)`` in m of ``frame`` (default: the payload frame)."""
+        fid = self.payload_frame_id if frame is None else self.frame_id(frame)
+        pin.framesForwardKinematics(self.model, self.data, self.configuration(theta))
+        return self.data.oMf[fid].translation.copy()
+
+    def frame_id(self, name: str) -> int:
+        """Pinocchio frame index of ``name``; :class:`FrameNotFound` lists the frames."""
+        if not self.model.existFrame(name):
+            raise FrameNotFound(name, [f.name for f in self.model.frames])
+        return int(self.model.getFrameId(name))
+
+    def check_within_range(self, theta: np.ndarray, what: str, tolerance: float = 1e-9) -> None:
+        """Raise :class:`InputError` when ``theta`` leaves the joint ranges."""
+        theta = np.asarray(theta, dtype=float)
+        for i, name in enumerate(self.joint_names):
+            lo, hi = self.limits.lower[i], self.limits.upper[i]
+            if not (lo - tolerance <= theta[i] <= hi + tolerance):
+                raise InputError(
+                    f"{what}: joint {name!r} at {theta[i]:.6g} is outside its range "
+                    f"[{lo:.6g}, {hi:.6g}]"
+                )
+
+    def summary(self) -> str:
+        lines = [f"robot {self.name!r} ({self.urdf_path}), {self.nv} DOF, payload at {self.payload_frame!r}"]
+        for i, name in enumerate(self.joint_names):
+            lines.append(
+                f"  {name:>20s} {self.joint_kinds[i]:10s} range [{self.limits.lower[i]: .4g}, "
+                f"{self.limits.upper[i]: .4g}]  velocity {self.limits.velocity[i]:.4g}  "
+                f"effort {self.limits.effort[i]:.4g}"
+            )
+        if self.limit_problems:
+            lines.append("  limit problems: " + "; ".join(self.limit_problems))
+        return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------
+# example-robot-data
+# --------------------------------------------------------------------------------------
+
+
+def example_robot_names() -> list[str]:
+    """Names that example-robot-data can load."""
+    from example_robot_data.robots_loader import ROBOTS
+
+    return sorted(ROBOTS)
+
+
+def example_robot_urdf(name: str) -> Path:
+    """Path of the installed URDF of example-robot-data's robot ``name``."""
+    from example_robot_data.robots_loader import ROBOTS, getModelPath
+
+    if name not in ROBOTS:
+        raise InputError(
+            f"unknown robot {name!r}: not a URDF file and not an example-robot-data name; "
+            f"known names: {', '.join(sorted(ROBOTS))}"
+        )
+    loader = ROBOTS[name]
+    if not getattr(loader, "urdf_filename", None):
+        raise ModelError(f"example-robot-data robot {name!r} has no URDF description")
+    if getattr(loader, "free_flyer", False):
+        raise ModelError(
+            f"example-robot-data robot {name!r} has a floating base; loadcap handles fixed-base "
+            "serial arms only"
+        )
+    rel = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
+    return (Path(getModelPath(rel)) / rel).resolve()
+
+
+# --------------------------------------------------------------------------------------
+# URDF checks made before Pinocchio sees the file
+# --------------------------------------------------------------------------------------
+
+
+def _floats(text: str | None, n: int, default: float, where: str) -> np.ndarray:
+    if text is None:
+        return np.full(n, default)
+    try:
+        values = [float(x) for x in text.split()]
+    except ValueError:
+        raise ModelError(f"{where}: {text!r} is not a list of numbers") from None
+    if len(values) != n:
+        raise ModelError(f"{where}: expected {n} numbers, got {text!r}")
+    return np.array(values)
+
+
+def check_inertia(mass: float, inertia: np.ndarray, where: str) -> None:
+    """Raise :class:`ModelError` unless (mass, inertia) is a physical rigid body.
+
+    The mass must be >= 0 and the rotational inertia about the centre of mass symmetric,
+    positive semidefinite (a point mass, zero inertia, is allowed) and satisfy the triangle
+    inequalities ``I_xx + I_yy >= I_zz`` (and permutations) of its principal moments.
+    """
+    if not math.isfinite(mass) or mass < 0:
+        raise ModelError(f"{where}: mass {mass!r} kg is negative or not finite")
+    inertia = np.asarray(inertia, dtype=float)
+    if not np.all(np.isfinite(inertia)):
+        raise ModelError(f"{where}: inertia has non-finite entries")
+    if np.abs(inertia - inertia.T).max() > 1e-12 * max(1.0, np.abs(inertia).max()):
+        raise ModelError(f"{where}: inertia matrix is not symmetric")
+    moments = np.linalg.eigvalsh(inertia)
+    scale = max(1e-12, np.abs(moments).max())
+    if moments.min() < -1e-9 * scale:
+        raise ModelError(
+            f"{where}: inertia is not positive semidefinite (principal moments "
+            f"{', '.join(f'{x:.4g}' for x in moments)} kg m^2)"
+        )
+    if moments[0] + moments[1] < moments[2] - 1e-9 * scale:
+        raise ModelError(
+            f"{where}: inertia violates the triangle inequality (principal moments "
+            f"{', '.join(f'{x:.4g}' for x in moments)} kg m^2); no rigid body has it"
+        )
+
+
+def _check_urdf(path: Path) -> None:
+    """Structural checks: parses, tree (no loop), fixed base, physical inertias."""
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise ModelError(f"{path}: not a valid URDF (XML error: {exc})") from None
+    if root.tag != "robot":
+        raise ModelError(f"{path}: not a URDF (root element is <{root.tag}>, not <robot>)")
+    links = {link.get("name") for link in root.findall("link")}
+    parent_of: dict[str, str] = {}
+    for joint in root.findall("joint"):
+        jname = joint.get("name")
+        jtype = joint.get("type")
+        if jtype in ("floating", "planar"):
+            raise ModelError(
+                f"{path}: joint {jname!r} is {jtype}; loadcap handles fixed-base serial arms "
+                "(remove the floating/planar joint or make it fixed)"
+            )
+        parent = joint.find("parent")
+        child = joint.find("child")
+        if parent is None or child is None:
+            raise ModelError(f"{path}: joint {jname!r} lacks a <parent> or <child>")
+        p, c = parent.get("link"), child.get("link")
+        for link in (p, c):
+            if link not in links:
+                raise ModelError(f"{path}: joint {jname!r} names link {link!r}, which is not defined")
+        if c in parent_of:
+            raise ModelError(
+                f"{path}: link {c!r} is the child of two joints ({parent_of[c]!r} and {jname!r}): "
+                "a closed loop; loadcap handles serial (tree) descriptions only"
+            )
+        parent_of[c] = jname
+    # a cycle with every link having one parent
+    child_to_parent = {
+        j.find("child").get("link"): j.find("parent").get("link") for j in root.findall("joint")
+    }
+    for start in child_to_parent:
+        seen = {start}
+        node = start
+        while node in child_to_parent:
+            node = child_to_parent[node]
+            if node in seen:
+                raise ModelError(f"{path}: the joints form a closed loop through link {node!r}")
+            seen.add(node)
+    for link in root.findall("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        name = link.get("name")
+        where = f"{path}: link {name!r}"
+        mass_el = inertial.find("mass")
+        mass = float(mass_el.get("value", "0")) if mass_el is not None else 0.0
+        inertia_el = inertial.find("inertia")
+        if inertia_el is None:
+            inertia = np.zeros((3, 3))
+        else:
+            g = {k: float(inertia_el.get(k, "0")) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+            inertia = np.array(
+                [
+                    [g["ixx"], g["ixy"], g["ixz"]],
+                    [g["ixy"], g["iyy"], g["iyz"]],
+                    [g["ixz"], g["iyz"], g["izz"]],
+                ]
+            )
+        check_inertia(mass, inertia, where)
+        origin = inertial.find("origin")
+        if origin is not None:
+            _floats(origin.get("xyz"), 3, 0.0, f"{where} inertial origin xyz")
+            _floats(origin.get("rpy"), 3, 0.0, f"{where} inertial origin rpy")
+
+
+# --------------------------------------------------------------------------------------
+# load_robot
+# --------------------------------------------------------------------------------------
+
+
+def _as_vector(values, n: int, what: str) -> np.ndarray:
+    try:
+        arr = np.asarray(values, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise InputError(f"{what}: {values!r} is not a vector of numbers") from None
+    if arr.size != n:
+        raise InputError(f"{what}: expected {n} values (one per degree of freedom), got {arr.size}")
+    return arr
+
+
+def _joint_kind(jmodel) -> str:
+    short = jmodel.shortname()
+    if jmodel.nq == 2 and jmodel.nv == 1:
+        return "continuous"
+    if "Prismatic" in short or short.startswith("JointModelP"):
+        return "prismatic"
+    if short.startswith("JointModelR") or "Revolute" in short:
+        return "revolute"
+    raise ModelError(f"joint type {short} is not supported (revolute, continuous, prismatic only)")
+
+
+def _limit_problems(names, kinds, limits: JointLimits) -> list[str]:
+    problems = []
+    for i, name in enumerate(names):
+        for what, value, unit in (
+            ("effort", limits.effort[i], "N m" if kinds[i] != "prismatic" else "N"),
+            ("velocity", limits.velocity[i], "rad/s" if kinds[i] != "prismatic" else "m/s"),
+        ):
+            if not np.isfinite(value) or value <= 0 or value >= ABSURD_LIMIT:
+                problems.append(f"joint {name!r} has {what} limit {value:g} {unit} (missing or absurd)")
+        if kinds[i] != "continuous" and not limits.lower[i] < limits.upper[i]:
+            problems.append(
+                f"joint {name!r} has an empty position range [{limits.lower[i]:g}, {limits.upper[i]:g}]"
+            )
+    return problems
+
+
+def load_robot(
+    source: str | os.PathLike,
+    payload_frame: str | None = None,
+    locked_joints: Mapping[str, float] | Sequence[str] | None = None,
+    *,
+    position_limits: tuple[Sequence[float], Sequence[float]] | None = None,
+    velocity_limits: Sequence[float] | None = None,
+    effort_limits: Sequence[float] | None = None,
+) -> Robot:
+    """Load a fixed-base serial arm.
+
+    Parameters
+    ----------
+    source : str or path
+        A URDF file, or an example-robot-data name (``"ur5"``, ``"panda"``, ...).
+    payload_frame : str, optional
+        Frame that carries the payload (a link or frame name of the URDF). Default: the
+        last frame of the model (usually the tool).
+    locked_joints : mapping name -> value, or list of names, optional
+        Joints that take no part in the motion, held at the given value (rad or m; a list
+        means 0).  Required for joints that branch off the arm (e.g. gripper fingers).
+    position_limits : (lower, upper), optional
+        Replace the URDF's joint ranges, ``(n,)`` each.
+    velocity_limits, effort_limits : (n,) sequences, optional
+        Replace the URDF's velocity and effort limits.
+
+    Returns
+    -------
+    Robot
+
+    Raises
+    ------
+    InputError
+        Unknown robot name, limits of the wrong length, unknown locked joint.
+    ModelError
+        A URDF that does not parse, is not a serial fixed-base arm, or has unphysical links.
+    FrameNotFound
+        ``payload_frame`` is not a frame of the model (the message lists those that are).
+    """
+    src = os.fspath(source)
+    path = Path(src)
+    if path.suffix.lower() == ".urdf" or path.exists():
+        if not path.is_file():
+            raise InputError(f"URDF file {src!r} does not exist")
+        urdf_path = path.resolve()
+    else:
+        urdf_path = example_robot_urdf(src)
+    _check_urdf(urdf_path)
+    try:
+        full = pin.buildModelFromUrdf(str(urdf_path))
+    except Exception as exc:  # Pinocchio raises ValueError/RuntimeError with C++ text
+        raise ModelError(f"{urdf_path}: Pinocchio could not build a model ({exc})") from None
+
+    # locked joints
+    if locked_joints is None:
+        locked: dict[str, float] = {}
+    elif isinstance(locked_joints, Mapping):
+        locked = {str(k): float(v) for k, v in locked_joints.items()}
+    else:
+        locked = {str(k): 0.0 for k in locked_joints}
+    moving_names = [full.names[j] for j in range(1, full.njoints)]
+    for name in locked:
+        if name not in moving_names:
+            raise InputError(
+                f"locked joint {name!r} is not a moving joint of {urdf_path.name}; moving joints: "
+                f"{', '.join(moving_names)}"
+            )
+    if locked:
+        q_ref = pin.neutral(full)
+        ids = []
+        for name, value in locked.items():
+            jid = full.getJointId(name)
+            jm = full.joints[jid]
+            if jm.nq == 2:
+                q_ref[jm.idx_q : jm.idx_q + 2] = (math.cos(value), math.sin(value))
+            else:
+                q_ref[jm.idx_q] = value
+            ids.append(jid)
+        model = pin.buildReducedModel(full, sorted(ids), q_ref)
+    else:
+        model = full
+    if model.nv == 0:
+        raise ModelError(f"{urdf_path}: no moving joint is left")
+
+    # one serial chain
+    names = [model.names[j] for j in range(1, model.njoints)]
+    for j in range(2, model.njoints):
+        if model.parents[j] != j - 1:
+            siblings = [model.names[k] for k in range(1, model.njoints) if model.parents[k] == model.parents[j]]
+            raise ModelError(
+                f"{urdf_path}: joints {', '.join(repr(s) for s in siblings)} branch from the same "
+                f"body; loadcap needs one serial chain: lock the joints that are not part of the "
+                f"motion with locked_joints (e.g. gripper fingers)"
+            )
+    kinds = [_joint_kind(model.joints[j]) for j in range(1, model.njoints)]
+    for j in range(1, model.njoints):
+        if model.inertias[j].mass <= 0 and np.abs(model.inertias[j].inertia).max() <= 0:
+            raise ModelError(
+                f"{urdf_path}: the body moved by joint {model.names[j]!r} has no mass and no "
+                "inertia (add an <inertial> element to its link)"
+            )
+
+    # payload frame
+    frame_names = [f.name for f in model.frames]
+    if payload_frame is None:
+        payload_frame = model.frames[len(model.frames) - 1].name
+    if not model.existFrame(payload_frame):
+        raise FrameNotFound(payload_frame, frame_names, what="payload frame")
+    fid = model.getFrameId(payload_frame)
+    if model.frames[fid].parentJoint == 0:
+        raise InputError(
+            f"payload frame {payload_frame!r} is fixed to the base, not on the moved chain; pick a "
+            f"frame after joint {names[0]!r}"
+        )
+
+    # limits, one per degree of freedom
+    n = model.nv
+    lower = np.full(n, -np.inf)
+    upper = np.full(n, np.inf)
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        if jm.nq == 1:
+            lower[jm.idx_v] = model.lowerPositionLimit[jm.idx_q]
+            upper[jm.idx_v] = model.upperPositionLimit[jm.idx_q]
+    velocity = np.array(model.velocityLimit, dtype=float).copy()
+    effort = np.array(model.effortLimit, dtype=float).copy()
+    if position_limits is not None:
+        if len(position_limits) != 2:
+            raise InputError("position_limits must be (lower, upper)")
+        lower = _as_vector(position_limits[0], n, "position_limits lower")
+        upper = _as_vector(position_limits[1], n, "position_limits upper")
+    if velocity_limits is not None:
+        velocity = _as_vector(velocity_limits, n, "velocity_limits")
+    if effort_limits is not None:
+        effort = _as_vector(effort_limits, n, "effort_limits")
+    limits = JointLimits(lower=lower, upper=upper, velocity=velocity, effort=effort)
+    problems = _limit_problems(names, kinds, limits)
+    # continuous joints' angles are unbounded by definition
+    robot_name = model.name or urdf_path.stem
+    return Robot(
+        name=robot_name if path.suffix.lower() == ".urdf" or path.exists() else src,
+        urdf_path=urdf_path,
+        model=model,
+        joint_names=names,
+        joint_kinds=kinds,
+        payload_frame=payload_frame,
+        limits=limits,
+        limit_problems=problems,
+        locked_joints=locked,
+        source=src,
+    )
+
+
+def require_limits(robot: Robot, which: Sequence[str]) -> None:
+    """Raise :class:`LimitError` if any of the ``which`` limits ("effort", "velocity") is bad."""
+    bad = [p for p in robot.limit_problems if any(f"has {w} limit" in p for w in which)]
+    if bad:
+        raise LimitError(
+            f"{robot.urdf_path.name}: " + "; ".join(bad) + ". Give the limits explicitly "
+            "(effort_limits=/velocity_limits= or the task file's [actuators] table)"
+        )
