@@ -329,3 +329,27 @@ def test_random_chain_with_locked_joint(seed):
         for case in random_cases(robot, rng, 2, 2.0):
             for check in (check_mass_matrix, check_coriolis, check_gravity):
                 check(case)
+
+
+@pytest.mark.parametrize("seed", [3, 4, 5, 6])
+def test_random_chain_with_payload_on_a_side_link(seed):
+    """A payload on a link hung off the chain on a fixed joint (``side``).
+
+    The joints after the side link's host are off the path to the payload frame, so they
+    are locked (the model refuses them otherwise).
+    """
+    rng = np.random.default_rng(2000 + seed)
+    urdf = ""
+    while 'name="side"' not in urdf:
+        n_joints = int(rng.integers(1, 6))
+        urdf = random_chain_urdf(rng, n_joints)
+    host = int(urdf.split('<joint name="side_joint" type="fixed"><parent link="link')[1][0])
+    locked = {f"joint{k}": rng.uniform(-1, 1) for k in range(host + 1, n_joints + 1)}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "chain.urdf")
+        Path(path).write_text(urdf)
+        robot = Robot(path, "side", locked, rng.uniform(-0.2, 0.2, 3), box_unit_inertia(rng))
+        assert robot.model.nv == host
+        for case in random_cases(robot, rng, 2, 3.0):
+            for check in (check_mass_matrix, check_mass_matrix_derivative, check_gravity):
+                check(case)
