@@ -36,7 +36,7 @@ ABSURD_LIMIT = 1e9
 JOINT_KINDS = ("revolute", "continuous", "prismatic")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class JointLimits:
     """Joint limits, one entry per degree of freedom.
 
@@ -55,8 +55,37 @@ class JointLimits:
     velocity: np.ndarray
     effort: np.ndarray
 
+    _FIELDS = ("lower", "upper", "velocity", "effort")
+
+    def __post_init__(self) -> None:
+        n = None
+        for name in self._FIELDS:
+            try:
+                arr = np.array(getattr(self, name), dtype=float).reshape(-1)
+            except (TypeError, ValueError):
+                raise InputError(
+                    f"joint {name} limits: {getattr(self, name)!r} is not numbers"
+                ) from None
+            if n is None:
+                n = arr.size
+            elif arr.size != n:
+                raise InputError(
+                    f"joint {name} limits: expected {n} values (one per degree of freedom), "
+                    f"got {arr.size}"
+                )
+            object.__setattr__(self, name, arr)
+
+    # numpy arrays make the generated __eq__ ambiguous; compare values instead
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, JointLimits):
+            return NotImplemented
+        return all(np.array_equal(getattr(self, k), getattr(other, k)) for k in self._FIELDS)
+
+    __hash__ = None  # type: ignore[assignment]  # mutable arrays inside
+
     def to_dict(self) -> dict:
-        return {k: [float(x) for x in getattr(self, k)] for k in ("lower", "upper", "velocity", "effort")}
+        """``{"lower": [...], "upper": [...], "velocity": [...], "effort": [...]}``."""
+        return {k: [float(x) for x in getattr(self, k)] for k in self._FIELDS}
 
 
 @dataclass
@@ -101,9 +130,19 @@ class Robot:
 
     def __post_init__(self) -> None:
         self.data = self.model.createData()
-        self.payload_frame_id = self.model.getFrameId(self.payload_frame)
+        if not self.model.existFrame(self.payload_frame):
+            raise FrameNotFound(
+                self.payload_frame, [f.name for f in self.model.frames], what="payload frame"
+            )
+        self.payload_frame_id = int(self.model.getFrameId(self.payload_frame))
         frame = self.model.frames[self.payload_frame_id]
         self.payload_joint_id = int(frame.parentJoint)
+        if self.payload_joint_id == 0:
+            first = self.model.names[1] if self.model.njoints > 1 else "the first joint"
+            raise InputError(
+                f"payload frame {self.payload_frame!r} is fixed to the base, not on the moved "
+                f"chain; pick a frame after joint {first!r}"
+            )
         #: placement of the payload frame in its parent joint's frame
         self.payload_placement = frame.placement.copy()
         self._continuous = [
@@ -120,6 +159,11 @@ class Robot:
     def configuration(self, theta: np.ndarray) -> np.ndarray:
         """Pinocchio configuration ``(nq,)`` of joint coordinates ``theta`` ``(n,)``."""
         theta = np.asarray(theta, dtype=float)
+        if theta.shape != (self.model.nv,):
+            raise InputError(
+                f"joint coordinates: expected {self.model.nv} values (one per degree of freedom "
+                f"of {self.name!r}), got shape {theta.shape}"
+            )
         if not self._continuous:
             return theta.copy()
         q = np.empty(self.model.nq)
@@ -135,6 +179,11 @@ class Robot:
     def coordinates(self, q: np.ndarray) -> np.ndarray:
         """Joint coordinates ``(n,)`` of a Pinocchio configuration ``q`` ``(nq,)``."""
         q = np.asarray(q, dtype=float)
+        if q.shape != (self.model.nq,):
+            raise InputError(
+                f"Pinocchio configuration: expected {self.model.nq} values for {self.name!r}, "
+                f"got shape {q.shape}"
+            )
         if not self._continuous:
             return q.copy()
         theta = np.empty(self.nv)
@@ -170,7 +219,11 @@ class Robot:
                 )
 
     def summary(self) -> str:
-        lines = [f"robot {self.name!r} ({self.urdf_path}), {self.nv} DOF, payload at {self.payload_frame!r}"]
+        """A few lines naming the joints, their kinds and limits, and any limit problem."""
+        lines = [
+            f"robot {self.name!r} ({self.urdf_path}), {self.nv} DOF, "
+            f"payload at {self.payload_frame!r}"
+        ]
         for i, name in enumerate(self.joint_names):
             lines.append(
                 f"  {name:>20s} {self.joint_kinds[i]:10s} range [{self.limits.lower[i]: .4g}, "
@@ -260,23 +313,77 @@ def check_inertia(mass: float, inertia: np.ndarray, where: str) -> None:
         )
 
 
-def _check_urdf(path: Path) -> None:
-    """Structural checks: parses, tree (no loop), fixed base, physical inertias."""
+@dataclass
+class _UrdfCheck:
+    """What :func:`_check_urdf` learnt about a file."""
+
+    root: ET.Element
+    #: moving joint name -> its child link
+    child_link: dict[str, str]
+    #: (joint name, "effort" or "velocity") whose attribute (or whole <limit>) is absent
+    missing_limits: set[tuple[str, str]]
+    #: True when ``root`` was completed (absent limits filled in) and differs from the file
+    patched: bool
+
+
+def _number(element: ET.Element, key: str, default: str | None, where: str) -> float:
+    text = element.get(key, default)
+    if text is None:
+        raise ModelError(f"{where}: attribute {key!r} is missing")
+    try:
+        return float(text)
+    except ValueError:
+        raise ModelError(f"{where}: {key}={text!r} is not a number") from None
+
+
+def _check_urdf(path: Path) -> _UrdfCheck:
+    """Structural checks: parses, tree (no loop), fixed base, physical inertias.
+
+    Revolute and prismatic joints whose ``<limit>`` (or its ``effort``/``velocity``) is
+    absent would make urdfdom refuse the whole file; they are filled in with 0 in the
+    returned tree and reported as missing, so that the user can supply the limits.
+    """
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as exc:
         raise ModelError(f"{path}: not a valid URDF (XML error: {exc})") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read the URDF ({exc.strerror})") from None
     if root.tag != "robot":
         raise ModelError(f"{path}: not a URDF (root element is <{root.tag}>, not <robot>)")
-    links = {link.get("name") for link in root.findall("link")}
-    parent_of: dict[str, str] = {}
+    links: set[str] = set()
+    for link in root.findall("link"):
+        name = link.get("name")
+        if not name:
+            raise ModelError(f"{path}: a <link> has no name")
+        if name in links:
+            raise ModelError(f"{path}: link {name!r} is defined twice")
+        links.add(name)
+    if not links:
+        raise ModelError(f"{path}: the URDF defines no <link>")
+    parent_of: dict[str, str] = {}  # child link -> joint
+    child_to_parent: dict[str, str] = {}  # child link -> parent link
+    child_link: dict[str, str] = {}
+    missing: set[tuple[str, str]] = set()
+    joint_names: set[str] = set()
+    patched = False
     for joint in root.findall("joint"):
         jname = joint.get("name")
         jtype = joint.get("type")
+        if not jname:
+            raise ModelError(f"{path}: a <joint> has no name")
+        if jname in joint_names:
+            raise ModelError(f"{path}: joint {jname!r} is defined twice")
+        joint_names.add(jname)
         if jtype in ("floating", "planar"):
             raise ModelError(
                 f"{path}: joint {jname!r} is {jtype}; loadcap handles fixed-base serial arms "
                 "(remove the floating/planar joint or make it fixed)"
+            )
+        if jtype not in ("fixed", *JOINT_KINDS):
+            raise ModelError(
+                f"{path}: joint {jname!r} has type {jtype!r}; loadcap handles fixed, revolute, "
+                "continuous and prismatic joints"
             )
         parent = joint.find("parent")
         child = joint.find("child")
@@ -285,17 +392,49 @@ def _check_urdf(path: Path) -> None:
         p, c = parent.get("link"), child.get("link")
         for link in (p, c):
             if link not in links:
-                raise ModelError(f"{path}: joint {jname!r} names link {link!r}, which is not defined")
+                raise ModelError(
+                    f"{path}: joint {jname!r} names link {link!r}, which is not defined"
+                )
         if c in parent_of:
             raise ModelError(
                 f"{path}: link {c!r} is the child of two joints ({parent_of[c]!r} and {jname!r}): "
                 "a closed loop; loadcap handles serial (tree) descriptions only"
             )
         parent_of[c] = jname
-    # a cycle with every link having one parent
-    child_to_parent = {
-        j.find("child").get("link"): j.find("parent").get("link") for j in root.findall("joint")
-    }
+        child_to_parent[c] = p
+        where = f"{path}: joint {jname!r}"
+        origin = joint.find("origin")
+        if origin is not None:
+            _floats(origin.get("xyz"), 3, 0.0, f"{where} origin xyz")
+            _floats(origin.get("rpy"), 3, 0.0, f"{where} origin rpy")
+        if jtype == "fixed":
+            continue
+        child_link[jname] = c
+        axis = joint.find("axis")
+        if axis is not None:
+            xyz = _floats(axis.get("xyz"), 3, 0.0, f"{where} axis xyz")
+            if not np.linalg.norm(xyz) > 0:
+                raise ModelError(f"{where}: axis xyz {axis.get('xyz')!r} is the zero vector")
+        limit = joint.find("limit")
+        if limit is None and jtype != "continuous":
+            limit = ET.SubElement(joint, "limit")
+            patched = True
+        if limit is None:
+            continue
+        for key in ("lower", "upper", "effort", "velocity"):
+            if key in limit.attrib:
+                _number(limit, key, None, f"{where} <limit>")
+        for key in ("effort", "velocity"):
+            if key not in limit.attrib:
+                missing.add((jname, key))
+                limit.set(key, "0")
+                patched = True
+    roots = sorted(links - set(child_to_parent))
+    if len(roots) != 1:
+        raise ModelError(
+            f"{path}: expected one root link, found {len(roots)}: {', '.join(map(repr, roots))}"
+            + (" (a closed loop)" if not roots else " (links not connected by joints)")
+        )
     for start in child_to_parent:
         seen = {start}
         node = start
@@ -311,24 +450,29 @@ def _check_urdf(path: Path) -> None:
         name = link.get("name")
         where = f"{path}: link {name!r}"
         mass_el = inertial.find("mass")
-        mass = float(mass_el.get("value", "0")) if mass_el is not None else 0.0
+        if mass_el is None:
+            raise ModelError(f"{where}: <inertial> has no <mass>")
+        mass = _number(mass_el, "value", None, f"{where} <mass>")
         inertia_el = inertial.find("inertia")
         if inertia_el is None:
-            inertia = np.zeros((3, 3))
-        else:
-            g = {k: float(inertia_el.get(k, "0")) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
-            inertia = np.array(
-                [
-                    [g["ixx"], g["ixy"], g["ixz"]],
-                    [g["ixy"], g["iyy"], g["iyz"]],
-                    [g["ixz"], g["iyz"], g["izz"]],
-                ]
-            )
+            raise ModelError(f"{where}: <inertial> has no <inertia>")
+        g = {
+            k: _number(inertia_el, k, "0", f"{where} <inertia>")
+            for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+        }
+        inertia = np.array(
+            [
+                [g["ixx"], g["ixy"], g["ixz"]],
+                [g["ixy"], g["iyy"], g["iyz"]],
+                [g["ixz"], g["iyz"], g["izz"]],
+            ]
+        )
         check_inertia(mass, inertia, where)
         origin = inertial.find("origin")
         if origin is not None:
             _floats(origin.get("xyz"), 3, 0.0, f"{where} inertial origin xyz")
             _floats(origin.get("rpy"), 3, 0.0, f"{where} inertial origin rpy")
+    return _UrdfCheck(root=root, child_link=child_link, missing_limits=missing, patched=patched)
 
 
 # --------------------------------------------------------------------------------------
@@ -346,29 +490,41 @@ def _as_vector(values, n: int, what: str) -> np.ndarray:
     return arr
 
 
-def _joint_kind(jmodel) -> str:
+def _joint_kind(jmodel, where: str = "joint") -> str:
     short = jmodel.shortname()
-    if jmodel.nq == 2 and jmodel.nv == 1:
+    unbounded = "RevoluteUnbounded" in short or short.startswith("JointModelRUB")
+    if jmodel.nv == 1 and jmodel.nq == 2 and unbounded:
         return "continuous"
-    if "Prismatic" in short or short.startswith("JointModelP"):
-        return "prismatic"
-    if short.startswith("JointModelR") or "Revolute" in short:
-        return "revolute"
-    raise ModelError(f"joint type {short} is not supported (revolute, continuous, prismatic only)")
+    if jmodel.nv == 1 and jmodel.nq == 1:
+        if short.startswith(("JointModelPrismatic", "JointModelP")) and "Planar" not in short:
+            return "prismatic"
+        if short.startswith(("JointModelRevolute", "JointModelR")):
+            return "revolute"
+    raise ModelError(
+        f"{where}: Pinocchio joint type {short} is not supported (revolute, continuous and "
+        "prismatic only)"
+    )
 
 
-def _limit_problems(names, kinds, limits: JointLimits) -> list[str]:
+def _limit_problems(names, kinds, limits: JointLimits, missing=frozenset()) -> list[str]:
+    """One sentence per missing or absurd limit; ``missing`` holds (joint, "effort"/"velocity")
+    pairs that the URDF does not give at all."""
     problems = []
     for i, name in enumerate(names):
         for what, value, unit in (
             ("effort", limits.effort[i], "N m" if kinds[i] != "prismatic" else "N"),
             ("velocity", limits.velocity[i], "rad/s" if kinds[i] != "prismatic" else "m/s"),
         ):
-            if not np.isfinite(value) or value <= 0 or value >= ABSURD_LIMIT:
-                problems.append(f"joint {name!r} has {what} limit {value:g} {unit} (missing or absurd)")
+            if (name, what) in missing:
+                problems.append(f"joint {name!r} has {what} limit missing (not in the URDF)")
+            elif not np.isfinite(value) or value <= 0 or value >= ABSURD_LIMIT:
+                problems.append(
+                    f"joint {name!r} has {what} limit {value:g} {unit} (missing or absurd)"
+                )
         if kinds[i] != "continuous" and not limits.lower[i] < limits.upper[i]:
             problems.append(
-                f"joint {name!r} has an empty position range [{limits.lower[i]:g}, {limits.upper[i]:g}]"
+                f"joint {name!r} has an empty position range "
+                f"[{limits.lower[i]:g}, {limits.upper[i]:g}]"
             )
     return problems
 
@@ -414,25 +570,47 @@ def load_robot(
     """
     src = os.fspath(source)
     path = Path(src)
-    if path.suffix.lower() == ".urdf" or path.exists():
+    is_file = path.suffix.lower() == ".urdf" or path.exists()
+    if is_file:
+        if path.is_dir():
+            raise InputError(f"URDF path {src!r} is a directory, not a file")
         if not path.is_file():
             raise InputError(f"URDF file {src!r} does not exist")
         urdf_path = path.resolve()
     else:
         urdf_path = example_robot_urdf(src)
-    _check_urdf(urdf_path)
+    check = _check_urdf(urdf_path)
     try:
-        full = pin.buildModelFromUrdf(str(urdf_path))
+        if check.patched:  # absent limits filled in; reported below
+            full = pin.buildModelFromXML(ET.tostring(check.root, encoding="unicode"))
+        else:
+            full = pin.buildModelFromUrdf(str(urdf_path))
     except Exception as exc:  # Pinocchio raises ValueError/RuntimeError with C++ text
-        raise ModelError(f"{urdf_path}: Pinocchio could not build a model ({exc})") from None
+        raise ModelError(
+            f"{urdf_path}: Pinocchio could not build a model ({exc}; urdfdom prints the "
+            "details on stderr)"
+        ) from None
 
     # locked joints
     if locked_joints is None:
-        locked: dict[str, float] = {}
+        raw: dict = {}
+    elif isinstance(locked_joints, str):
+        raw = {locked_joints: 0.0}
     elif isinstance(locked_joints, Mapping):
-        locked = {str(k): float(v) for k, v in locked_joints.items()}
+        raw = dict(locked_joints)
     else:
-        locked = {str(k): 0.0 for k in locked_joints}
+        raw = {k: 0.0 for k in locked_joints}
+    locked: dict[str, float] = {}
+    for key, value in raw.items():
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            number = math.nan
+        if not math.isfinite(number):
+            raise InputError(
+                f"locked joint {str(key)!r}: value {value!r} is not a finite number (rad or m)"
+            )
+        locked[str(key)] = number
     moving_names = [full.names[j] for j in range(1, full.njoints)]
     for name in locked:
         if name not in moving_names:
@@ -461,18 +639,27 @@ def load_robot(
     names = [model.names[j] for j in range(1, model.njoints)]
     for j in range(2, model.njoints):
         if model.parents[j] != j - 1:
-            siblings = [model.names[k] for k in range(1, model.njoints) if model.parents[k] == model.parents[j]]
+            siblings = [
+                model.names[k]
+                for k in range(1, model.njoints)
+                if model.parents[k] == model.parents[j]
+            ]
             raise ModelError(
                 f"{urdf_path}: joints {', '.join(repr(s) for s in siblings)} branch from the same "
                 f"body; loadcap needs one serial chain: lock the joints that are not part of the "
                 f"motion with locked_joints (e.g. gripper fingers)"
             )
-    kinds = [_joint_kind(model.joints[j]) for j in range(1, model.njoints)]
+    kinds = [
+        _joint_kind(model.joints[j], f"{urdf_path}: joint {model.names[j]!r}")
+        for j in range(1, model.njoints)
+    ]
     for j in range(1, model.njoints):
+        # the body includes the links welded to it by fixed (or locked) joints
         if model.inertias[j].mass <= 0 and np.abs(model.inertias[j].inertia).max() <= 0:
+            link = check.child_link.get(model.names[j], "?")
             raise ModelError(
-                f"{urdf_path}: the body moved by joint {model.names[j]!r} has no mass and no "
-                "inertia (add an <inertial> element to its link)"
+                f"{urdf_path}: link {link!r}, moved by joint {model.names[j]!r}, has no mass and "
+                "no inertia (add an <inertial> element to the link)"
             )
 
     # payload frame
@@ -509,11 +696,17 @@ def load_robot(
     if effort_limits is not None:
         effort = _as_vector(effort_limits, n, "effort_limits")
     limits = JointLimits(lower=lower, upper=upper, velocity=velocity, effort=effort)
-    problems = _limit_problems(names, kinds, limits)
-    # continuous joints' angles are unbounded by definition
+    # the URDF's absent limits matter only where no explicit value replaced them
+    missing = {
+        (j, w)
+        for j, w in check.missing_limits
+        if (w == "effort" and effort_limits is None)
+        or (w == "velocity" and velocity_limits is None)
+    }
+    problems = _limit_problems(names, kinds, limits, missing)
     robot_name = model.name or urdf_path.stem
     return Robot(
-        name=robot_name if path.suffix.lower() == ".urdf" or path.exists() else src,
+        name=robot_name if is_file else src,
         urdf_path=urdf_path,
         model=model,
         joint_names=names,
