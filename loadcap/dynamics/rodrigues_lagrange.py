@@ -74,6 +74,13 @@ def _skew(a: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product over the last axis, with broadcasting (lighter than ``np.cross``)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def _rodrigues(axis_skew: np.ndarray, axis_skew_sq: np.ndarray, angle: float) -> np.ndarray:
     """Rotation by ``angle`` (rad) about a unit axis, eq. 3 of the seed paper.
 
@@ -461,7 +468,7 @@ class RodriguesLagrangeModel:
 
     def _jacobians(self, z, w, p, c) -> tuple[np.ndarray, np.ndarray]:
         """Centre-of-mass and angular Jacobians, laid out ``[body i, joint j, xyz]``."""
-        lever = np.cross(z[None, :, :], c[:, None, :] - p[None, :, :])
+        lever = _cross(z[None, :, :], c[:, None, :] - p[None, :, :])
         jac_com = np.where(self._is_rotation[None, :, None], lever, z[None, :, :])
         jac_com = jac_com * self._lower[:, :, None]
         jac_ang = w[None, :, :] * self._lower[:, :, None]
@@ -482,16 +489,16 @@ class RodriguesLagrangeModel:
 
         before = self._before[None, :, :, None]  # [., j, k, .]: k < j
         # d A_vc^i[:, j] / dq_k, laid out [i, j, k, xyz]
-        turned = np.cross(w[None, None, :, :], jac_com[:, :, None, :])  # w_k x A_vc^i[:, j]
-        swung = np.cross(w[None, :, None, :], jac_com[:, None, :, :])  # w_j x A_vc^i[:, k]
+        turned = _cross(w[None, None, :, :], jac_com[:, :, None, :])  # w_k x A_vc^i[:, j]
+        swung = _cross(w[None, :, None, :], jac_com[:, None, :, :])  # w_j x A_vc^i[:, k]
         djac_com = np.where(before, turned, swung)
-        djac_ang = np.where(before, np.cross(w[None, None, :, :], jac_ang[:, :, None, :]), 0.0)
+        djac_ang = np.where(before, _cross(w[None, None, :, :], jac_ang[:, :, None, :]), 0.0)
 
         translational = np.einsum("i,ijka,ila->jlk", mass, djac_com, jac_com)
         rotational = np.einsum("ijka,ila->jlk", djac_ang, inertia_jac)
         # Turning of R_i I_i R_i^T by joint k <= i:
         # A_j^T ([w_k]x I - I [w_k]x) A_l = A_j . (w_k x I A_l) + (A_l . (w_k x I A_j))
-        spin = np.cross(w[None, None, :, :], inertia_jac[:, :, None, :])  # [i, l, k, xyz]
+        spin = _cross(w[None, None, :, :], inertia_jac[:, :, None, :])  # [i, l, k, xyz]
         spin = spin * self._lower[:, None, :, None]
         turning = np.einsum("ija,ilka->jlk", jac_ang, spin)
         half = translational + rotational + turning
