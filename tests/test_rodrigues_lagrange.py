@@ -293,3 +293,10 @@ def test_bad_state_shapes_and_payload_inertia(tmp_path):
         model.coriolis(np.zeros(2), np.zeros(1))
     with pytest.raises(InputError, match="positive semi-definite"):
         RodriguesLagrangeModel.from_urdf(path, payload_unit_inertia=-np.eye(3))
+
+
+def test_incomplete_inertia_is_refused(tmp_path):
+    # yourdfpy would read the missing izz as 1 kg m^2, urdfdom as 0: refuse instead.
+    partial = '<inertial><mass value="1"/><inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1"/></inertial>'
+    with pytest.raises(ModelError, match="'l2'.*iyz, izz"):
+        RodriguesLagrangeModel.from_urdf(write(tmp_path, two_link(inertial(1.0), partial)))

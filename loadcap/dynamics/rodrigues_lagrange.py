@@ -54,6 +54,7 @@ Every quantity is affine in the payload mass, which is passed per call (``payloa
 from __future__ import annotations
 
 import os
+import xml.etree.ElementTree as ElementTree
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -265,8 +266,9 @@ class RodriguesLagrangeModel:
         """
         try:
             urdf = yourdfpy.URDF.load(os.fspath(path), build_scene_graph=False, load_meshes=False)
-        except ValueError as exc:
+        except (OSError, ValueError) as exc:
             raise ModelError(f"cannot read URDF {os.fspath(path)!r}: {exc}") from exc
+        _check_inertial_elements(path)
         return cls._from_robot(
             urdf.robot,
             payload_frame=payload_frame,
@@ -661,6 +663,33 @@ def _single_chain_tip(root: str, children, is_moving) -> str:
         else:
             break
     return link
+
+
+_INERTIA_ATTRIBUTES = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def _check_inertial_elements(path: str | os.PathLike) -> None:
+    """Refuse an <inertial> without <mass>, or an <inertia> missing one of its six values.
+
+    yourdfpy reads a missing ``ixx``/``iyy``/``izz`` as 1 and a missing ``<mass>`` as none,
+    while urdfdom (Pinocchio) logs an error and carries on with another guess, so such a
+    file would give two different robots.
+    """
+    try:
+        root = ElementTree.parse(os.fspath(path)).getroot()
+    except ElementTree.ParseError:
+        return  # yourdfpy recovered from it; nothing more to check here
+    for link in root.iter("link"):
+        for inertial in link.findall("inertial"):
+            name = link.get("name")
+            if inertial.find("mass") is None or inertial.find("mass").get("value") is None:
+                raise ModelError(f"link {name!r}: <inertial> needs <mass value=...>")
+            inertia = inertial.find("inertia")
+            missing = [a for a in _INERTIA_ATTRIBUTES if inertia is None or a not in inertia.attrib]
+            if missing:
+                raise ModelError(
+                    f"link {name!r}: <inertia> misses {', '.join(missing)} (URDF needs all six)"
+                )
 
 
 def _add_link_inertia(body: _BodyInertia, link: yourdfpy.Link, placement: np.ndarray) -> None:
