@@ -304,7 +304,11 @@ class RodriguesLagrangeModel:
                     f"locked joint {name!r} is of type {joints[name].type!r}; only revolute, "
                     "continuous and prismatic joints can be locked"
                 )
-            if not np.isfinite(float(value)):
+            try:
+                finite = bool(np.isfinite(float(value)))
+            except (TypeError, ValueError):
+                finite = False
+            if not finite:
                 raise InputError(f"locked joint {name!r} needs a finite value, got {value!r}")
 
         parent_joint: dict[str, yourdfpy.Joint] = {}
