@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from ..errors import InputError
 from ..payload import Payload
 from ..robot import Robot
 
@@ -48,9 +49,35 @@ class Linearisation:
     w: np.ndarray
 
 
-def _as_nodes(x: np.ndarray, n: int) -> np.ndarray:
-    x = np.asarray(x, dtype=float)
-    return x.reshape(-1, n)
+def _as_nodes(x: np.ndarray, n: int, what: str = "joint values") -> np.ndarray:
+    """``(n,)`` or ``(K, n)`` -> ``(K, n)``; anything else is an :class:`InputError`."""
+    try:
+        x = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{what}: not an array of numbers") from None
+    if x.ndim == 1 and x.shape[0] == n:
+        return x.reshape(1, n)
+    if x.ndim == 2 and x.shape[1] == n:
+        return x
+    raise InputError(f"{what}: expected shape ({n},) or (K, {n}), got {x.shape}")
+
+
+def _one_node(x, n: int, what: str) -> np.ndarray:
+    x = _as_nodes(x, n, what)
+    if x.shape[0] != 1:
+        raise InputError(f"{what}: expected one node, shape ({n},), got {x.shape}")
+    return x[0]
+
+
+def _nodes(q, v, a, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    q = _as_nodes(q, n, "q (joint coordinates)")
+    v = _as_nodes(v, n, "v (joint rates)")
+    a = _as_nodes(a, n, "a (joint accelerations)")
+    if not q.shape[0] == v.shape[0] == a.shape[0]:
+        raise InputError(
+            f"q, v, a have {q.shape[0]}, {v.shape[0]}, {a.shape[0]} nodes; they must agree"
+        )
+    return q, v, a
 
 
 class PinocchioDynamics:
@@ -73,18 +100,32 @@ class PinocchioDynamics:
         #: one kilogram of payload, in the parent joint's frame
         self._unit_in_joint = robot.payload_placement.act(self.payload.inertia(1.0))
         self._phi_unit = self._unit_in_joint.toDynamicParameters()
+        # the regressor's columns 10 (j - 1) .. 10 j hold body j's parameters
         self._cols = slice(10 * (self._joint - 1), 10 * self._joint)
         self._model_m = pin.Model(self._model)
         self._data_m = self._model_m.createData()
         self._base_inertia = self._model.inertias[self._joint].copy()
+        self._phi_base = self._base_inertia.toDynamicParameters()
         self._mass_loaded = 0.0
 
     # ---------------------------------------------------------------- payload-laden model
     def _loaded(self, payload_kg: float) -> tuple[pin.Model, pin.Data]:
         """The model whose payload joint carries ``payload_kg`` (kept and updated in place)."""
+        if not np.isfinite(payload_kg):
+            raise InputError(f"payload mass {payload_kg!r} kg is not a finite number")
         if payload_kg != self._mass_loaded:
-            placed = self.robot.payload_placement.act(self.payload.inertia(payload_kg))
-            self._model_m.inertias[self._joint] = self._base_inertia + placed
+            # the body's dynamic parameters are linear in the payload mass, for any sign
+            phi = self._phi_base + payload_kg * self._phi_unit
+            if payload_kg == 0.0:
+                body = self._base_inertia.copy()
+            elif phi[0] == 0.0:
+                raise InputError(
+                    f"payload mass {payload_kg!r} kg cancels the mass of the body that carries "
+                    "it; a massless body with a payload has no centre of mass"
+                )
+            else:
+                body = pin.Inertia.FromDynamicParameters(phi)
+            self._model_m.inertias[self._joint] = body
             self._mass_loaded = payload_kg
         return self._model_m, self._data_m
 
@@ -99,16 +140,18 @@ class PinocchioDynamics:
 
         Parameters
         ----------
-        q, v, a : (K, n) arrays
+        q, v, a : (K, n) arrays (or (n,) for one node)
             Joint coordinates (rad, m), rates and accelerations at K nodes.
 
         Returns
         -------
         tau_robot : (K, n) array, N m
+            RNEA of the arm without payload (always two-dimensional).
         w : (K, n) array, N m / kg
+            Torque per kilogram of payload: ``tau = tau_robot + m * w`` exactly.
         """
         n = self.n
-        q, v, a = _as_nodes(q, n), _as_nodes(v, n), _as_nodes(a, n)
+        q, v, a = _nodes(q, v, a, n)
         tau_robot = np.empty_like(q)
         w = np.empty_like(q)
         model, data = self._model, self._data
@@ -121,10 +164,22 @@ class PinocchioDynamics:
         return tau_robot, w
 
     def inverse_dynamics(self, q, v, a, payload_kg: float = 0.0) -> np.ndarray:
-        """Torques ``(K, n)`` (or ``(n,)`` for one node) with the payload, by RNEA."""
+        """Torques with a payload of ``payload_kg`` (kg), by RNEA.
+
+        Parameters
+        ----------
+        q, v, a : (K, n) or (n,) arrays
+            Joint coordinates (rad, m), rates (rad/s, m/s), accelerations (rad/s^2, m/s^2).
+        payload_kg : float
+            Payload mass, kg (any finite value; the torques are affine in it).
+
+        Returns
+        -------
+        tau : (K, n) array, or (n,) when ``q`` is one node; N m (N for prismatic joints)
+        """
         single = np.ndim(q) == 1
         n = self.n
-        q, v, a = _as_nodes(q, n), _as_nodes(v, n), _as_nodes(a, n)
+        q, v, a = _nodes(q, v, a, n)
         model, data = self._loaded(float(payload_kg))
         cfg = self.robot.configuration
         tau = np.empty_like(q)
@@ -133,9 +188,23 @@ class PinocchioDynamics:
         return tau[0] if single else tau
 
     def linearise(self, q, v, a, payload_kg: float) -> Linearisation:
-        """Torques and their derivatives at K nodes with the payload ``payload_kg``."""
+        """Torques and their derivatives at K nodes with the payload ``payload_kg`` (kg).
+
+        Parameters
+        ----------
+        q, v, a : (K, n) arrays (or (n,) for one node)
+        payload_kg : float
+            Mass at which ``tau`` and the derivatives are evaluated, kg.
+
+        Returns
+        -------
+        Linearisation
+            Always with a leading node axis ``K``.  ``dtau_dq`` is with respect to the joint
+            coordinates ``theta`` (Pinocchio's tangent space), ``dtau_da`` is the (symmetric)
+            mass matrix with the payload.
+        """
         n = self.n
-        q, v, a = _as_nodes(q, n), _as_nodes(v, n), _as_nodes(a, n)
+        q, v, a = _nodes(q, v, a, n)
         K = q.shape[0]
         model, data = self._loaded(float(payload_kg))
         cfg = self.robot.configuration
@@ -156,9 +225,11 @@ class PinocchioDynamics:
 
     # ---------------------------------------------------------------- other quantities
     def forward_dynamics(self, q, v, tau, payload_kg: float = 0.0) -> np.ndarray:
-        """Accelerations ``(n,)`` under torques ``tau`` ``(n,)``, by ABA."""
+        """Accelerations ``(n,)`` under torques ``tau`` ``(n,)`` at one node, by ABA."""
         model, data = self._loaded(float(payload_kg))
-        return pin.aba(model, data, self.robot.configuration(q), np.asarray(v, float), np.asarray(tau, float)).copy()
+        v = _one_node(v, self.n, "v (joint rates)")
+        tau = _one_node(tau, self.n, "tau (joint torques)")
+        return pin.aba(model, data, self.robot.configuration(q), v, tau).copy()
 
     def mass_matrix(self, q, payload_kg: float = 0.0) -> np.ndarray:
         """Joint-space inertia matrix ``(n, n)``, kg m^2, by CRBA."""
@@ -175,4 +246,8 @@ class PinocchioDynamics:
         """Coriolis and centrifugal torques ``(n,)``, N m (no gravity)."""
         model, data = self._loaded(float(payload_kg))
         cfg = self.robot.configuration(q)
-        return (pin.nonLinearEffects(model, data, cfg, np.asarray(v, float)) - pin.computeGeneralizedGravity(model, data, cfg)).copy()
+        v = _one_node(v, self.n, "v (joint rates)")
+        return (
+            pin.nonLinearEffects(model, data, cfg, v)
+            - pin.computeGeneralizedGravity(model, data, cfg)
+        ).copy()
