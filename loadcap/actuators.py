@@ -38,7 +38,9 @@ def _positive_vector(values, n: int, what: str) -> np.ndarray:
         raise InputError(f"{what}: expected {n} values (one per joint), got {arr.size}")
     bad = [i for i, x in enumerate(arr) if not (np.isfinite(x) and 0 < x < 1e9)]
     if bad:
-        raise InputError(f"{what}: entry {bad[0]} is {arr[bad[0]]!r}; each must be a positive finite number")
+        raise InputError(
+            f"{what}: entry {bad[0]} is {arr[bad[0]]!r}; each must be a positive finite number"
+        )
     return arr
 
 
@@ -159,7 +161,9 @@ class LinearTorqueSpeed(ActuatorModel):
         k1 = np.asarray(stall_torque, dtype=float).reshape(-1)
         self.stall_torque = _positive_vector(k1, k1.size, "stall_torque")
         self.no_load_speed = _positive_vector(no_load_speed, k1.size, "no_load_speed")
-        self.peak_torque = None if peak_torque is None else _positive_vector(peak_torque, k1.size, "peak_torque")
+        self.peak_torque = (
+            None if peak_torque is None else _positive_vector(peak_torque, k1.size, "peak_torque")
+        )
 
     @classmethod
     def from_robot(cls, robot: Robot, peak_torque=None) -> LinearTorqueSpeed:
@@ -248,7 +252,9 @@ def actuators_from_dict(data: dict, robot: Robot | None = None) -> ActuatorModel
         return BoxActuators(effort, velocity)
     if robot is not None and ("stall_torque" not in data or "no_load_speed" not in data):
         missing = [
-            w for k, w in (("stall_torque", "effort"), ("no_load_speed", "velocity")) if k not in data
+            w
+            for k, w in (("stall_torque", "effort"), ("no_load_speed", "velocity"))
+            if k not in data
         ]
         require_limits(robot, missing)
     k1 = data.get("stall_torque", None if robot is None else robot.limits.effort)

@@ -1,0 +1,386 @@
+"""The iterative linear programme (successive LP) under a trust region.
+
+Design
+------
+Every *accepted* iterate is a trajectory that satisfies the scheme, the start and (hard
+terminal) the goal exactly and whose payload is the largest that trajectory can carry,
+computed in closed form (:func:`loadcap.capacity.payload_along`).  So every accepted
+iterate meets every limit at the nodes with the full nonlinear dynamics, and the merit of
+the trust-region test is the true objective::
+
+    phase "payload":  merit(X) = payload_along(X)              [- W.|Y(t_f) - Y_goal| soft]
+    phase "restore":  merit(X) = - mean_{k,i} max(0, use_ki(X, m=0) - 1)
+
+One iteration: linearise the inverse dynamics at the iterate (Pinocchio's analytic
+derivatives), solve the LP of :mod:`loadcap.transcription` in the step ``d`` inside the
+trust box, form the trial trajectory from the new accelerations (re-integrated through the
+scheme and projected onto the goal, so the linear constraints hold to round-off), evaluate
+its merit, and compare the actual improvement with the LP's prediction::
+
+    rho = (merit(trial) - merit(X)) / predicted
+    rho >= accept_ratio : take the step;  rho > grow_ratio (step on the boundary): radius x2
+    rho <  shrink_ratio : radius = max(||d||, ...) / 2
+
+Why this merit and not a penalty: the payload multiplies the accelerations in the torques
+(``m * w(q, v, a)``), so the LP's model of a large step is wrong in its second-order
+``dm * dw`` term; a penalty merit then rejects most large steps and crawls.  Taking the
+payload of each trial in closed form removes ``dm`` from the test altogether: only the
+trajectory's own nonlinearity is judged.
+
+Trust region scales (per kind of variable): ``S_q = max_i |goal_i - start_i|`` (1 rad when
+nothing moves, metres for prismatic joints alike), ``S_v = S_q / T``, ``S_a = S_q / T^2``,
+``S_m = max(1 kg, 10 % of the arm's mass)``.
+
+Restoration: when even zero payload cannot be carried along the starting trajectory, an
+elastic LP (one slack per node and joint on the actuator rows, zero payload) minimises the
+mean violation under the same trust region until the violation is zero; if the LP can no
+longer reduce a positive violation, the task is ``infeasible`` and the most violated limit
+is named.
+
+Stopping (:class:`~loadcap.settings.SolverSettings`): ``converged`` when the LP predicts an
+improvement below ``improvement_tolerance * max(1 kg, m)`` or the accepted scaled step is
+below ``step_tolerance``; otherwise ``max_iterations``, ``time_limit``, ``stalled`` (trust
+radius below its minimum), ``lp_failure`` (the back-end failed twice in a row),
+``interrupted`` (Ctrl-C), ``infeasible``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from .actuators import ActuatorModel
+from .capacity import CarriedPayload, payload_along
+from .dynamics.pinocchio_ import Linearisation, PinocchioDynamics
+from .lp import solve_lp
+from .settings import SolverSettings
+from .trajectory import Trajectory, integrate, project_to_goal
+from .transcription import Boundary, Layout, TrustRegion, build_lp
+
+STATUSES = {
+    "converged": "converged: the LP can no longer improve the payload and every limit holds",
+    "max_iterations": "stopped at the iteration limit before convergence",
+    "time_limit": "stopped at the time limit before convergence",
+    "stalled": "the trust region collapsed before convergence",
+    "lp_failure": "the LP back-end failed",
+    "interrupted": "interrupted by the user",
+    "infeasible": "no trajectory found that carries even zero payload",
+}
+
+
+@dataclass
+class Iterate:
+    """An accepted point of the iteration.
+
+    Attributes
+    ----------
+    trajectory : Trajectory
+    carried : CarriedPayload
+        What it carries (its ``payload_kg`` is the iterate's payload).
+    terminal_error : (2n,) array
+        ``|q(t_f) - q_goal|`` then ``|v(t_f) - v_goal|`` (rad, rad/s).
+    tau_lp : (K, n) array or None
+        Torques of the LP that produced it (its linear model), N m.
+    payload_lp_kg : float
+        Payload of that LP (kg).
+    """
+
+    trajectory: Trajectory
+    carried: CarriedPayload
+    terminal_error: np.ndarray
+    tau_lp: np.ndarray | None = None
+    payload_lp_kg: float = math.nan
+
+    @property
+    def payload_kg(self) -> float:
+        return self.carried.payload_kg
+
+
+@dataclass
+class IterationRecord:
+    """One LP of the iteration (history entry)."""
+
+    iteration: int
+    phase: str
+    payload_kg: float
+    predicted: float
+    actual: float
+    ratio: float
+    accepted: bool
+    trust_radius: float
+    step: float
+    violation: float
+    lp_status: str
+    lp_time_s: float
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        for k, v in d.items():
+            if isinstance(v, float) and not math.isfinite(v):
+                d[k] = None
+        return d
+
+
+@dataclass
+class ILPOutcome:
+    """What the loop ends with: the best accepted iterate and how it got there."""
+
+    status: str
+    message: str
+    iterate: Iterate
+    initial: Iterate
+    history: list[IterationRecord] = field(default_factory=list)
+    timing_s: dict[str, float] = field(default_factory=dict)
+    blocking: str = ""
+
+
+def _violation(use_at_zero: np.ndarray) -> float:
+    """Mean over nodes and joints of the excess limit use (restoration merit)."""
+    per = np.maximum(use_at_zero.max(axis=1) - 1.0, 0.0)  # (K, n)
+    return float(per.mean())
+
+
+class PayloadILP:
+    """The loop for one task; :meth:`run` does it.
+
+    Parameters
+    ----------
+    dynamics : PinocchioDynamics
+    actuators : ActuatorModel
+    boundary : Boundary
+    settings : SolverSettings
+    callback : callable(IterationRecord), optional
+        Called after every LP (progress display).
+    """
+
+    def __init__(
+        self,
+        dynamics: PinocchioDynamics,
+        actuators: ActuatorModel,
+        boundary: Boundary,
+        settings: SolverSettings,
+        callback: Callable[[IterationRecord], None] | None = None,
+    ) -> None:
+        self.dynamics = dynamics
+        self.actuators = actuators
+        self.boundary = boundary
+        self.settings = settings
+        self.callback = callback
+        self.soft = settings.terminal == "soft"
+        n = dynamics.n
+        self.weights = (np.full(n, settings.position_weight), np.full(n, settings.velocity_weight))
+        self.timing = {"linearisation": 0.0, "assembly": 0.0, "lp": 0.0, "evaluation": 0.0}
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluate(self, trajectory: Trajectory, tau_lp=None, payload_lp=math.nan) -> Iterate:
+        t0 = time.perf_counter()
+        carried = payload_along(self.dynamics, trajectory, self.actuators, tolerance=self.settings.violation_tolerance)
+        b = self.boundary
+        err = np.concatenate([np.abs(trajectory.q[-1] - b.goal), np.abs(trajectory.v[-1] - b.goal_velocity)])
+        self.timing["evaluation"] += time.perf_counter() - t0
+        return Iterate(trajectory, carried, err, tau_lp, payload_lp)
+
+    def merit(self, it: Iterate) -> float:
+        c = it.carried
+        if not np.isfinite(c.payload_kg) or c.range_violation > 1e-6:
+            return -math.inf
+        # violations within the tolerance are round-off of the verified answer, not a loss
+        m = c.payload_kg - self.penalty * max(0.0, c.violation - self.settings.violation_tolerance)
+        if self.soft:
+            n = self.dynamics.n
+            m -= float(self.weights[0] @ it.terminal_error[:n] + self.weights[1] @ it.terminal_error[n:])
+        return m
+
+    def restoration_merit(self, trajectory: Trajectory) -> float:
+        t0 = time.perf_counter()
+        tau = self.dynamics.inverse_dynamics(trajectory.q, trajectory.v, trajectory.a, 0.0)
+        c_tau, c_v, rhs = self.actuators.inequalities()
+        use = (c_tau[None] * tau[:, None, :] + c_v[None] * trajectory.v[:, None, :]) / rhs[None]
+        self.timing["evaluation"] += time.perf_counter() - t0
+        return -_violation(use)
+
+    def trial(self, trajectory: Trajectory, da: np.ndarray) -> Trajectory:
+        b = self.boundary
+        a = trajectory.a + da
+        if self.soft:
+            q, v = integrate(a, b.start, b.start_velocity, trajectory.step, trajectory.scheme)
+            if trajectory.scheme == "euler":
+                a[-1] = 0.0
+            return Trajectory(trajectory.t.copy(), q, v, a, trajectory.scheme)
+        return project_to_goal(a, b.start, b.start_velocity, b.goal, b.goal_velocity, trajectory.duration, trajectory.scheme)
+
+    # ------------------------------------------------------------------ loop
+    def run(self, initial: Trajectory) -> ILPOutcome:
+        s = self.settings
+        b = self.boundary
+        K, n = initial.nodes, initial.n
+        T = initial.duration
+        span = float(np.max(np.abs(b.goal - b.start))) if n else 0.0
+        q_scale = span if span > 1e-6 else 1.0
+        robot_mass = sum(float(self.dynamics.robot.model.inertias[j].mass) for j in range(1, self.dynamics.robot.model.njoints))
+        m_scale = max(1.0, 0.1 * robot_mass)
+        self.penalty = 1e3 * m_scale
+        radius = s.initial_trust_radius
+        failed_radius = math.inf
+        start_clock = time.perf_counter()
+
+        current = self.evaluate(initial)
+        initial_it = current
+        best = current
+        history: list[IterationRecord] = []
+        phase = "payload" if current.carried.feasible else "restore"
+        restore_merit = self.restoration_merit(initial) if phase == "restore" else 0.0
+        status, message = "max_iterations", ""
+        lp_failures = 0
+        lp_tau: np.ndarray | None = None
+
+        try:
+            for iteration in range(1, s.max_iterations + 1):
+                if time.perf_counter() - start_clock > s.time_limit_s:
+                    status = "time_limit"
+                    break
+                traj = current.trajectory
+                m0 = current.carried.payload_kg if phase == "payload" else 0.0
+                t0 = time.perf_counter()
+                lin = self.dynamics.linearise(traj.q, traj.v, traj.a, m0)
+                t1 = time.perf_counter()
+                layout = Layout(K, n, soft=self.soft, restoration=phase == "restore")
+                trust = TrustRegion(radius, q_scale, q_scale / T, q_scale / T**2, m_scale)
+                problem = build_lp(
+                    layout, traj, m0, lin, self.actuators, b, trust,
+                    weights=self.weights if self.soft else None,
+                    fixed_payload=phase == "restore",
+                )
+                t2 = time.perf_counter()
+                lp = solve_lp(problem, s.lp_solver)
+                self.timing["linearisation"] += t1 - t0
+                self.timing["assembly"] += t2 - t1
+                self.timing["lp"] += lp.solve_time_s
+                if not lp.found:
+                    lp_failures += 1
+                    record = IterationRecord(iteration, phase, best.payload_kg, math.nan, math.nan, math.nan,
+                                             False, radius, math.nan, math.nan, lp.status, lp.solve_time_s)
+                    history.append(record)
+                    if self.callback:
+                        self.callback(record)
+                    if lp_failures >= 2:
+                        status, message = "lp_failure", lp.status
+                        break
+                    radius *= 0.25
+                    continue
+                lp_failures = 0
+                d = lp.x
+                dm, dq, dv, da = layout.unpack_step(d)
+                scaled = max(
+                    float(np.max(np.abs(dq))) / q_scale,
+                    float(np.max(np.abs(dv))) / (q_scale / T),
+                    float(np.max(np.abs(da))) / (q_scale / T**2),
+                )
+                trial_traj = self.trial(traj, da)
+                lp_tau = linearised_torque(lin, dq, dv, da, dm)
+                if phase == "payload":
+                    merit0 = self.merit(current)
+                    if self.soft:
+                        e0 = float(self.weights[0] @ current.terminal_error[:n] + self.weights[1] @ current.terminal_error[n:])
+                        predicted = e0 - lp.objective
+                    else:
+                        predicted = -lp.objective
+                    candidate = self.evaluate(trial_traj, lp_tau, m0 + dm)
+                    actual = self.merit(candidate) - merit0
+                    violation = candidate.carried.violation
+                else:
+                    predicted = -restore_merit - lp.objective
+                    new_restore = self.restoration_merit(trial_traj)
+                    actual = new_restore - restore_merit
+                    candidate = self.evaluate(trial_traj, lp_tau, 0.0)
+                    violation = -new_restore
+                ratio = actual / predicted if predicted > 0 else (1.0 if actual >= 0 else -math.inf)
+                accepted = ratio >= s.accept_ratio and np.isfinite(actual)
+                # criticality: the LP model's gain over a unit trust region is at most
+                # predicted / min(radius, 1) (the gain is concave in the radius)
+                criticality = predicted / min(radius, 1.0)
+                tolerance = s.improvement_tolerance * max(1.0, m0) if phase == "payload" else s.violation_tolerance * 1e-3
+                stationary = criticality <= tolerance
+
+                if accepted:
+                    current = candidate
+                    if phase == "restore":
+                        restore_merit = new_restore
+                        if candidate.carried.feasible:
+                            phase = "payload"
+                    if ratio > s.grow_ratio and scaled >= 0.9 * radius:
+                        # grow, but not straight back to a radius that just failed
+                        radius = min(2.0 * radius, s.max_trust_radius, max(radius, 0.8 * failed_radius))
+                        failed_radius *= 1.5
+                    elif ratio < s.shrink_ratio:
+                        radius = max(0.5 * scaled, 0.25 * radius)
+                else:
+                    failed_radius = min(scaled, radius)
+                    radius = max(0.5 * failed_radius, 0.1 * radius) if scaled > 0 else 0.5 * radius
+                if current.carried.feasible and (not best.carried.feasible or self.merit(current) >= self.merit(best)):
+                    best = current
+                record = IterationRecord(
+                    iteration, phase if accepted else ("payload" if phase == "payload" else "restore"),
+                    current.payload_kg, predicted, actual, ratio, bool(accepted), radius, scaled,
+                    violation, lp.status, lp.solve_time_s,
+                )
+                history.append(record)
+                if self.callback:
+                    self.callback(record)
+                if phase == "restore" and stationary and not accepted:
+                    status = "infeasible"
+                    break
+                if phase == "payload" and (stationary or (accepted and scaled <= s.step_tolerance)):
+                    if current.carried.feasible:
+                        status = "converged"
+                        break
+                if radius < s.min_trust_radius:
+                    status = "stalled"
+                    break
+            else:
+                status = "max_iterations"
+        except KeyboardInterrupt:
+            status = "interrupted"
+
+        if not best.carried.feasible and status != "interrupted":
+            status = "infeasible"
+        blocking = ""
+        if status == "infeasible":
+            blocking = self.describe_blocking(current.trajectory)
+            message = f"{STATUSES['infeasible']}: {blocking}"
+        elif not message:
+            message = STATUSES[status]
+        if best is not current and best.carried.feasible:
+            # the best iterate is what we report; its LP torques are its own LP's
+            pass
+        timing = dict(self.timing)
+        timing["loop"] = time.perf_counter() - start_clock
+        return ILPOutcome(status, message, best, initial_it, history, timing, blocking)
+
+    def describe_blocking(self, trajectory: Trajectory) -> str:
+        """Name the most violated limit of ``trajectory`` at zero payload."""
+        tau = self.dynamics.inverse_dynamics(trajectory.q, trajectory.v, trajectory.a, 0.0)
+        c_tau, c_v, rhs = self.actuators.inequalities()
+        use = (c_tau[None] * tau[:, None, :] + c_v[None] * trajectory.v[:, None, :]) / rhs[None]
+        k, r, i = np.unravel_index(np.argmax(use), use.shape)
+        names = self.actuators.row_names()
+        joint = self.dynamics.robot.joint_names[i]
+        return (
+            f"joint {joint!r} {names[r]} limit used at {use[k, r, i]:.3g}x at t = {trajectory.t[k]:.4g} s "
+            f"even with zero payload"
+        )
+
+
+def linearised_torque(lin: Linearisation, dq, dv, da, dm) -> np.ndarray:
+    """The LP's torque model ``tau + D_q dq + D_v dv + D_a da + w dm`` ``(K, n)``."""
+    return (
+        lin.tau
+        + np.einsum("kij,kj->ki", lin.dtau_dq, dq)
+        + np.einsum("kij,kj->ki", lin.dtau_dv, dv)
+        + np.einsum("kij,kj->ki", lin.dtau_da, da)
+        + lin.w * dm
+    )

@@ -1,0 +1,170 @@
+"""Solver settings: every tolerance and trust-region number in one documented place.
+
+All trust-region radii are dimensionless: a radius ``r`` lets each variable move by ``r``
+times the scale of its kind (see :mod:`loadcap.ilp`): joint positions by ``r * S_q``,
+rates by ``r * S_q / T``, accelerations by ``r * S_q / T**2``, where ``S_q`` is the largest
+joint displacement of the motion (1 rad if nothing moves) and ``T`` the duration.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+
+from .errors import InputError
+
+SCHEMES = ("trapezoid", "euler")
+TERMINALS = ("hard", "soft")
+#: largest number of nodes accepted (memory and time grow linearly; 2000 nodes of a 7-DOF
+#: arm is an LP of ~42 000 variables, still a few seconds per LP)
+MAX_NODES = 2000
+
+
+@dataclass
+class SolverSettings:
+    """Settings of the iterative LP, its stopping rule and the verification.
+
+    Attributes
+    ----------
+    nodes : int
+        Number of time points K (>= 2) of the transcription, start and goal included.
+    scheme : {"trapezoid", "euler"}
+        Transcription of ``qdot = v, vdot = a`` (see :mod:`loadcap.transcription`).
+    terminal : {"hard", "soft"}
+        ``hard``: the goal state is an equality. ``soft``: the seed's slacks
+        ``e >= |Y(t_f) - Y_goal|`` priced in the objective ``-m + W.e``.
+    position_weight : float, kg/rad (kg/m)
+        ``W`` of the terminal position error (soft terminal), > 1.  It must outweigh what
+        staying short of the goal would gain: on the seed task not moving at all carries
+        ~890 kg instead of ~86 kg, i.e. ~1500 kg per rad of error, so the default is 1e4.
+    velocity_weight : float, kg/(rad/s)
+        ``W`` of the terminal velocity error (soft terminal), > 1; default 1e3.
+    lp_solver : str
+        qpsolvers back-end of the LPs: ``"clarabel"`` (default) or ``"highs"``, ...
+    max_iterations : int
+        Largest number of LPs (restoration phase included).
+    time_limit_s : float, s
+        Wall-clock budget of the loop; the best verified iterate so far is returned.
+    initial_trust_radius, min_trust_radius, max_trust_radius : float, dimensionless
+        Trust region on the step; the loop stops as ``stalled`` below the minimum.
+    accept_ratio : float
+        A step is taken when actual / predicted improvement >= this.
+    grow_ratio, shrink_ratio : float
+        Above ``grow_ratio`` (and with the step on the trust boundary) the radius doubles;
+        below ``shrink_ratio`` it halves.
+    step_tolerance : float, dimensionless
+        Converged when the scaled step (inf-norm) is below this ...
+    improvement_tolerance : float, dimensionless
+        ... or when the LP, over a trust region of radius 1, can gain less than
+        ``improvement_tolerance * max(1 kg, m)`` (estimated as ``predicted / min(r, 1)``,
+        an upper bound since the LP's gain is concave in the radius).  The default 1e-4
+        (0.01 %) is far below the discretisation error of any practical grid.
+    violation_tolerance : float, dimensionless
+        Largest limit use above 1 at the nodes (and hard-goal error, rad, rad/s) accepted
+        for ``converged``.
+    dense_factor : int
+        Verification grid is this many times denser than the nodes.
+    dense_tolerance : float, dimensionless
+        Largest limit use above 1 accepted on the dense grid. A discretised optimum meets
+        the limits between nodes only to first order in the step (seed task, trapezoid:
+        worst use 1.029 / 1.016 / 1.007 / 1.003 at 50 / 100 / 200 / 400 nodes), so the
+        default 0.03 accepts 50 nodes and more; buy accuracy with ``nodes``.
+    correction_tolerance : float, dimensionless
+        Largest ``|tau_LP - tau_correction|`` relative to the torque limit accepted.
+    simulate : bool
+        Run the forward simulation of the verification (check 3).
+    cross_check : bool
+        Also compute the correction torques with the Rodrigues-Lagrange model.
+    """
+
+    nodes: int = 100
+    scheme: str = "trapezoid"
+    terminal: str = "hard"
+    position_weight: float = 1e4
+    velocity_weight: float = 1e3
+    lp_solver: str = "clarabel"
+    max_iterations: int = 100
+    time_limit_s: float = math.inf
+    initial_trust_radius: float = 0.5
+    min_trust_radius: float = 1e-7
+    max_trust_radius: float = 4.0
+    accept_ratio: float = 0.05
+    grow_ratio: float = 0.75
+    shrink_ratio: float = 0.25
+    step_tolerance: float = 1e-6
+    improvement_tolerance: float = 1e-4
+    violation_tolerance: float = 1e-6
+    dense_factor: int = 10
+    dense_tolerance: float = 0.03
+    correction_tolerance: float = 0.02
+    simulate: bool = True
+    cross_check: bool = True
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise :class:`InputError` naming the first bad setting."""
+        if isinstance(self.nodes, bool) or not isinstance(self.nodes, int):
+            raise InputError(f"nodes must be an integer, got {self.nodes!r}")
+        if not 2 <= self.nodes <= MAX_NODES:
+            raise InputError(f"nodes must be between 2 and {MAX_NODES}, got {self.nodes}")
+        if self.scheme not in SCHEMES:
+            raise InputError(f"scheme must be one of {', '.join(SCHEMES)}, got {self.scheme!r}")
+        if self.terminal not in TERMINALS:
+            raise InputError(f"terminal must be one of {', '.join(TERMINALS)}, got {self.terminal!r}")
+        for name in ("position_weight", "velocity_weight"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 1):
+                raise InputError(f"{name} must be a finite number > 1 (the seed's W > 1), got {value!r}")
+        if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, int) or self.max_iterations < 1:
+            raise InputError(f"max_iterations must be a positive integer, got {self.max_iterations!r}")
+        if not (isinstance(self.time_limit_s, (int, float)) and self.time_limit_s > 0):
+            raise InputError(f"time_limit_s must be > 0 s, got {self.time_limit_s!r}")
+        positive = (
+            "initial_trust_radius",
+            "min_trust_radius",
+            "max_trust_radius",
+            "step_tolerance",
+            "improvement_tolerance",
+            "violation_tolerance",
+            "dense_tolerance",
+            "correction_tolerance",
+        )
+        for name in positive:
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise InputError(f"{name} must be a finite number > 0, got {value!r}")
+        if not self.min_trust_radius <= self.initial_trust_radius <= self.max_trust_radius:
+            raise InputError("trust radii must satisfy min <= initial <= max")
+        if not 0 < self.accept_ratio < self.shrink_ratio < self.grow_ratio < 1:
+            raise InputError("ratios must satisfy 0 < accept_ratio < shrink_ratio < grow_ratio < 1")
+        if isinstance(self.dense_factor, bool) or not isinstance(self.dense_factor, int) or self.dense_factor < 1:
+            raise InputError(f"dense_factor must be a positive integer, got {self.dense_factor!r}")
+        if not isinstance(self.lp_solver, str) or not self.lp_solver:
+            raise InputError(f"lp_solver must be a back-end name, got {self.lp_solver!r}")
+
+    def replace(self, **overrides) -> SolverSettings:
+        """A copy with some settings changed (unknown names are an :class:`InputError`)."""
+        known = {f.name for f in fields(self)}
+        unknown = sorted(set(overrides) - known)
+        if unknown:
+            raise InputError(
+                f"unknown solver setting(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}"
+            )
+        data = asdict(self)
+        data.update(overrides)
+        return SolverSettings(**data)
+
+    def to_dict(self) -> dict:
+        data = asdict(self)
+        if math.isinf(data["time_limit_s"]):
+            data["time_limit_s"] = None
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict) -> SolverSettings:
+        data = dict(data)
+        if data.get("time_limit_s") is None:
+            data.pop("time_limit_s", None)
+        return cls().replace(**data)

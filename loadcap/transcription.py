@@ -1,0 +1,352 @@
+r"""Transcription and linearisation: one LP of the iterative linear programme.
+
+Variables
+---------
+The unknowns are the payload mass ``m`` (kg) and, at ``K`` nodes ``t_k = k h``, the joint
+positions ``q_k``, rates ``v_k`` and accelerations ``a_k`` (``n`` each).  The torques are
+not separate columns: ``tau_k = ID(q_k, v_k, a_k, m)`` (inverse dynamics with the payload)
+is substituted into the actuator rows, which is the same LP with fewer columns.  The LP is
+written in the *step* ``d = x - x^0`` from the current iterate ``x^0``; the column layout is
+:class:`Layout` (``[m | q_0..q_{K-1} | v_0.. | a_0.. | e_q, e_v (soft) | s (restoration)]``).
+
+Linearised torque (``D_q, D_v, D_a`` from ``computeRNEADerivatives`` at ``(x^0, m^0)``,
+``w`` the torque per kg of payload)::
+
+    tau_k ~ tau^0_k + D_q,k dq_k + D_v,k dv_k + D_a,k da_k + w_k dm
+
+The LP
+------
+.. math::
+
+    \min_d\;  -dm \;[+\; W_q^T e_q + W_v^T e_v]\;[\text{or, restoring: } \textstyle\sum s / (Kn)]
+
+subject to, for every node k, joint i and actuator row r (rows normalised by their
+right-hand side, so "1" is the limit)::
+
+    (c_tau/rhs) (tau^0_ki + D_ki . (dq_k, dv_k, da_k) + w_ki dm) + (c_v/rhs) (v^0_ki + dv_ki) <= 1 [+ s_ki]
+
+the scheme (linear, so exact) for k = 0..K-2::
+
+    trapezoid:  q_{k+1} - q_k - h/2 (v_k + v_{k+1}) = 0,   v_{k+1} - v_k - h/2 (a_k + a_{k+1}) = 0
+    euler:      q_{k+1} - q_k - h v_k = 0,                v_{k+1} - v_k - h a_k = 0,  a_{K-1} = 0
+
+the boundary states::
+
+    q_0 = q_start, v_0 = v_start
+    hard goal:  q_{K-1} = q_goal, v_{K-1} = v_goal
+    soft goal:  -e_q <= q_{K-1} - q_goal <= e_q,  -e_v <= v_{K-1} - v_goal <= e_v
+
+and the bounds: joint ranges ``lower <= q_k <= upper``, ``m >= 0``, ``e, s >= 0`` and the
+trust region ``|dq| <= r S_q``, ``|dv| <= r S_q/T``, ``|da| <= r S_q/T^2``,
+``|dm| <= r max(m^0, S_m)`` (see :mod:`loadcap.ilp` for the scales).
+
+:func:`build_lp` assembles it as sparse matrices and returns a :class:`qpsolvers.Problem`
+(``P`` a zero sparse matrix), so that assembly is testable without any solver.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from qpsolvers import Problem
+
+from .actuators import ActuatorModel
+from .dynamics.pinocchio_ import Linearisation
+from .trajectory import Trajectory
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Column layout of the LP.
+
+    Attributes
+    ----------
+    nodes : int
+        K.
+    n : int
+        Degrees of freedom.
+    soft : bool
+        Terminal slacks ``e_q, e_v`` (2n columns) present.
+    restoration : bool
+        Elastic slacks ``s`` (K n columns, one per node and joint) present.
+    """
+
+    nodes: int
+    n: int
+    soft: bool = False
+    restoration: bool = False
+
+    @property
+    def block(self) -> int:
+        return self.nodes * self.n
+
+    @property
+    def m(self) -> int:
+        return 0
+
+    def q(self, k, i=None):
+        return self._index(1, k, i)
+
+    def v(self, k, i=None):
+        return self._index(1 + self.block, k, i)
+
+    def a(self, k, i=None):
+        return self._index(1 + 2 * self.block, k, i)
+
+    def _index(self, offset, k, i):
+        k = np.asarray(k)
+        if i is None:
+            return offset + k[..., None] * self.n + np.arange(self.n)
+        return offset + k * self.n + np.asarray(i)
+
+    @property
+    def e_start(self) -> int:
+        return 1 + 3 * self.block
+
+    @property
+    def s_start(self) -> int:
+        return self.e_start + (2 * self.n if self.soft else 0)
+
+    @property
+    def size(self) -> int:
+        return self.s_start + (self.block if self.restoration else 0)
+
+    def slices(self) -> dict[str, slice]:
+        b = self.block
+        out = {"m": slice(0, 1), "q": slice(1, 1 + b), "v": slice(1 + b, 1 + 2 * b), "a": slice(1 + 2 * b, 1 + 3 * b)}
+        if self.soft:
+            out["e"] = slice(self.e_start, self.e_start + 2 * self.n)
+        if self.restoration:
+            out["s"] = slice(self.s_start, self.s_start + b)
+        return out
+
+    def pack(self, trajectory: Trajectory, payload_kg: float) -> np.ndarray:
+        """Current iterate as a vector (slacks zero)."""
+        x = np.zeros(self.size)
+        x[0] = payload_kg
+        sl = self.slices()
+        x[sl["q"]] = trajectory.q.reshape(-1)
+        x[sl["v"]] = trajectory.v.reshape(-1)
+        x[sl["a"]] = trajectory.a.reshape(-1)
+        return x
+
+    def unpack_step(self, d: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+        """``(dm, dq, dv, da)`` with ``(K, n)`` arrays."""
+        sl = self.slices()
+        shape = (self.nodes, self.n)
+        return float(d[0]), d[sl["q"]].reshape(shape), d[sl["v"]].reshape(shape), d[sl["a"]].reshape(shape)
+
+
+@dataclass
+class Boundary:
+    """Boundary states and joint ranges (``(n,)`` arrays)."""
+
+    start: np.ndarray
+    start_velocity: np.ndarray
+    goal: np.ndarray
+    goal_velocity: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+
+@dataclass
+class TrustRegion:
+    """Half-widths of the step box: ``radius`` times the scale of each kind of variable."""
+
+    radius: float
+    q_scale: float
+    v_scale: float
+    a_scale: float
+    m_scale: float
+
+
+def scheme_rows(layout: Layout, h: float, scheme: str) -> sp.csr_matrix:
+    """Scheme equations ``E x = 0`` (``2 n (K-1)`` rows, plus ``n`` for euler's a_{K-1} = 0)."""
+    K, n = layout.nodes, layout.n
+    k = np.repeat(np.arange(K - 1), n)
+    i = np.tile(np.arange(n), K - 1)
+    r_q = np.arange((K - 1) * n)
+    r_v = r_q + (K - 1) * n
+    rows, cols, vals = [], [], []
+
+    def put(r, c, val):
+        rows.append(r)
+        cols.append(c)
+        vals.append(np.broadcast_to(val, r.shape))
+
+    put(r_q, layout.q(k + 1, i), 1.0)
+    put(r_q, layout.q(k, i), -1.0)
+    put(r_v, layout.v(k + 1, i), 1.0)
+    put(r_v, layout.v(k, i), -1.0)
+    if scheme == "trapezoid":
+        put(r_q, layout.v(k, i), -h / 2)
+        put(r_q, layout.v(k + 1, i), -h / 2)
+        put(r_v, layout.a(k, i), -h / 2)
+        put(r_v, layout.a(k + 1, i), -h / 2)
+        m_rows = 2 * (K - 1) * n
+    else:
+        put(r_q, layout.v(k, i), -h)
+        put(r_v, layout.a(k, i), -h)
+        last = np.arange(n)
+        put(2 * (K - 1) * n + last, layout.a(K - 1, last), 1.0)
+        m_rows = 2 * (K - 1) * n + n
+    return sp.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(m_rows, layout.size)
+    )
+
+
+def actuator_rows(
+    layout: Layout, lin: Linearisation, v: np.ndarray, actuators: ActuatorModel
+) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray]:
+    """Linearised actuator rows ``G d <= h`` at every node (normalised: 1 is the limit).
+
+    Returns
+    -------
+    G : sparse (K r n, size)
+    h : (K r n,) array
+        ``1 - use`` at the current iterate.
+    use : (K, r, n) array
+        Current limit use of each row.
+    """
+    K, n = layout.nodes, layout.n
+    c_tau, c_v, rhs = actuators.inequalities()
+    R = c_tau.shape[0]
+    ct = c_tau / rhs  # (R, n)
+    cv = c_v / rhs
+    use = ct[None] * lin.tau[:, None, :] + cv[None] * v[:, None, :]  # (K, R, n)
+    # row index of (k, r, i)
+    row = np.arange(K * R * n).reshape(K, R, n)
+    kk = np.arange(K)[:, None, None, None]
+    ii = np.arange(n)[None, None, :, None]
+    jj = np.arange(n)[None, None, None, :]
+    row4 = np.broadcast_to(row[..., None], (K, R, n, n))
+    coef = ct[None, :, :, None]  # (1, R, n, 1)
+    blocks = []
+    for offset_fn, D in ((layout.q, lin.dtau_dq), (layout.v, lin.dtau_dv), (layout.a, lin.dtau_da)):
+        cols = np.broadcast_to(offset_fn(kk, jj), (K, R, n, n))
+        vals = coef * D[:, None, :, :]  # (K, R, n, n)
+        blocks.append((row4.reshape(-1), cols.reshape(-1), vals.reshape(-1)))
+    # mass column
+    blocks.append((row.reshape(-1), np.zeros(row.size, dtype=int), (ct[None] * lin.w[:, None, :]).reshape(-1)))
+    # speed term c_v dv_ki
+    k3 = np.broadcast_to(np.arange(K)[:, None, None], (K, R, n))
+    i3 = np.broadcast_to(np.arange(n)[None, None, :], (K, R, n))
+    blocks.append((row.reshape(-1), layout.v(k3, i3).reshape(-1), np.broadcast_to(cv[None], (K, R, n)).reshape(-1)))
+    if layout.restoration:
+        blocks.append((row.reshape(-1), (layout.s_start + k3 * n + i3).reshape(-1), -np.ones(row.size)))
+    r_all = np.concatenate([b[0] for b in blocks])
+    c_all = np.concatenate([b[1] for b in blocks])
+    v_all = np.concatenate([b[2] for b in blocks])
+    G = sp.csr_matrix((v_all, (r_all, c_all)), shape=(K * R * n, layout.size))
+    return G, (1.0 - use).reshape(-1), use
+
+
+def build_lp(
+    layout: Layout,
+    trajectory: Trajectory,
+    payload_kg: float,
+    lin: Linearisation,
+    actuators: ActuatorModel,
+    boundary: Boundary,
+    trust: TrustRegion,
+    weights: tuple[np.ndarray, np.ndarray] | None = None,
+    fixed_payload: bool = False,
+) -> Problem:
+    """Assemble the LP in the step ``d`` about ``(trajectory, payload_kg)``.
+
+    Parameters
+    ----------
+    layout : Layout
+    trajectory : Trajectory
+        Current iterate (its scheme is the LP's).
+    payload_kg : float
+        Current payload ``m^0``.
+    lin : Linearisation
+        Torques and derivatives at the nodes with ``m^0``.
+    actuators : ActuatorModel
+    boundary : Boundary
+    trust : TrustRegion
+    weights : ((n,), (n,)) arrays, optional
+        ``W_q, W_v`` of the soft terminal (``layout.soft``).
+    fixed_payload : bool
+        Keep ``dm = 0`` (restoration at zero payload).
+
+    Returns
+    -------
+    qpsolvers.Problem
+        ``min q^T d`` s.t. ``G d <= h``, ``A d = b``, ``lb <= d <= ub`` with ``P = 0``.
+    """
+    K, n = layout.nodes, layout.n
+    x0 = layout.pack(trajectory, payload_kg)
+    h_step = trajectory.step
+
+    # objective
+    c = np.zeros(layout.size)
+    if layout.restoration:
+        c[layout.s_start : layout.s_start + layout.block] = 1.0 / layout.block
+    else:
+        c[0] = -1.0
+    if layout.soft:
+        assert weights is not None
+        c[layout.e_start : layout.e_start + n] = weights[0]
+        c[layout.e_start + n : layout.e_start + 2 * n] = weights[1]
+
+    # inequalities: actuators (+ soft terminal)
+    G_act, h_act, _ = actuator_rows(layout, lin, trajectory.v, actuators)
+    G_parts, h_parts = [G_act], [h_act]
+    if layout.soft:
+        idx = np.arange(n)
+        for sign in (1.0, -1.0):
+            for col_fn, value, target, e_off in (
+                (layout.q, trajectory.q[-1], boundary.goal, 0),
+                (layout.v, trajectory.v[-1], boundary.goal_velocity, n),
+            ):
+                rows = np.concatenate([idx, idx])
+                cols = np.concatenate([col_fn(K - 1, idx), layout.e_start + e_off + idx])
+                vals = np.concatenate([np.full(n, sign), -np.ones(n)])
+                G_parts.append(sp.csr_matrix((vals, (rows, cols)), shape=(n, layout.size)))
+                h_parts.append(-sign * (value - target))
+    G = sp.vstack(G_parts, format="csc")
+    h = np.concatenate(h_parts)
+
+    # equalities: scheme, start, hard goal
+    E = scheme_rows(layout, h_step, trajectory.scheme)
+    A_parts = [E]
+    b_parts = [-(E @ x0)]
+    idx = np.arange(n)
+    fixed = [(layout.q(0, idx), boundary.start - trajectory.q[0]), (layout.v(0, idx), boundary.start_velocity - trajectory.v[0])]
+    if not layout.soft:
+        fixed += [
+            (layout.q(K - 1, idx), boundary.goal - trajectory.q[-1]),
+            (layout.v(K - 1, idx), boundary.goal_velocity - trajectory.v[-1]),
+        ]
+    for cols, rhs in fixed:
+        A_parts.append(sp.csr_matrix((np.ones(n), (idx, cols)), shape=(n, layout.size)))
+        b_parts.append(rhs)
+    A = sp.vstack(A_parts, format="csc")
+    b = np.concatenate(b_parts)
+
+    # bounds: trust region, ranges, signs
+    lb = np.empty(layout.size)
+    ub = np.empty(layout.size)
+    sl = layout.slices()
+    r = trust.radius
+    dm_max = r * max(payload_kg, trust.m_scale)
+    lb[0], ub[0] = (0.0, 0.0) if fixed_payload else (max(-payload_kg, -dm_max), dm_max)
+    q_lo = np.tile(boundary.lower, K) - x0[sl["q"]]
+    q_hi = np.tile(boundary.upper, K) - x0[sl["q"]]
+    lb[sl["q"]] = np.maximum(q_lo, -r * trust.q_scale)
+    ub[sl["q"]] = np.minimum(q_hi, r * trust.q_scale)
+    # an iterate a hair outside a range (round-off) must still have a non-empty box
+    ub[sl["q"]] = np.maximum(ub[sl["q"]], lb[sl["q"]])
+    lb[sl["v"]], ub[sl["v"]] = -r * trust.v_scale, r * trust.v_scale
+    lb[sl["a"]], ub[sl["a"]] = -r * trust.a_scale, r * trust.a_scale
+    big = 1e6
+    if layout.soft:
+        lb[sl["e"]], ub[sl["e"]] = 0.0, big
+    if layout.restoration:
+        lb[sl["s"]], ub[sl["s"]] = 0.0, big
+    P = sp.csc_matrix((layout.size, layout.size))
+    return Problem(P=P, q=c, G=G, h=h, A=A, b=b, lb=lb, ub=ub)
