@@ -21,7 +21,7 @@ Every model expresses itself as the same linear rows, per joint ``i`` and row ``
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -29,17 +29,22 @@ from .errors import InputError
 from .robot import Robot, require_limits
 
 
-def _positive_vector(values, n: int, what: str) -> np.ndarray:
+def _positive_vector(values, n: int | None, what: str) -> np.ndarray:
+    """``values`` as an ``(n,)`` array of positive finite numbers (``n=None``: any length >= 1)."""
     try:
-        arr = np.asarray(values, dtype=float).reshape(-1)
+        arr = np.array(values, dtype=float).reshape(-1)
     except (TypeError, ValueError):
         raise InputError(f"{what}: {values!r} is not a vector of numbers") from None
-    if arr.size != n:
-        raise InputError(f"{what}: expected {n} values (one per joint), got {arr.size}")
+    if n is None:
+        n = arr.size
+    if arr.size != n or n == 0:
+        expected = n if n else "at least 1"
+        raise InputError(f"{what}: expected {expected} values (one per joint), got {arr.size}")
     bad = [i for i, x in enumerate(arr) if not (np.isfinite(x) and 0 < x < 1e9)]
     if bad:
         raise InputError(
-            f"{what}: entry {bad[0]} is {arr[bad[0]]!r}; each must be a positive finite number"
+            f"{what}: entry {bad[0]} (joint {bad[0] + 1}) is {arr[bad[0]]!r}; each must be a "
+            "positive finite number"
         )
     return arr
 
@@ -75,6 +80,17 @@ class ActuatorModel(ABC):
     def to_dict(self) -> dict:
         """Plain description, to rebuild the model with :func:`actuators_from_dict`."""
 
+    @property
+    def speed_limits(self) -> np.ndarray:
+        """Largest ``|qdot_i|`` the rows allow (at zero torque), ``(n,)``, rad/s (m/s).
+
+        Read off the rows here; the subclasses give it in closed form.
+        """
+        _, c_v, rhs = self.inequalities()
+        ratio = np.full(rhs.shape, np.inf)
+        np.divide(rhs, np.abs(c_v), out=ratio, where=c_v != 0)
+        return ratio.min(axis=0)
+
     def usage(self, tau: np.ndarray, qdot: np.ndarray) -> np.ndarray:
         """Largest row use per joint: ``max_r (c_tau tau + c_v qdot) / rhs``, shape of ``tau``.
 
@@ -102,21 +118,33 @@ class BoxActuators(ActuatorModel):
     kind = "box"
 
     def __init__(self, effort: Sequence[float], velocity: Sequence[float]) -> None:
-        effort = np.asarray(effort, dtype=float).reshape(-1)
-        self.effort = _positive_vector(effort, effort.size, "box effort")
-        self.velocity = _positive_vector(velocity, effort.size, "box velocity")
+        self.effort = _positive_vector(effort, None, "box effort")
+        self.velocity = _positive_vector(velocity, self.effort.size, "box velocity")
 
     @classmethod
     def from_robot(cls, robot: Robot) -> BoxActuators:
-        """The URDF's effort and velocity limits (refused when missing or absurd)."""
+        """The URDF's effort and velocity limits (refused when missing or absurd).
+
+        Raises
+        ------
+        LimitError
+            Naming each joint whose effort or velocity limit is missing or absurd.
+        """
         require_limits(robot, ("effort", "velocity"))
         return cls(robot.limits.effort, robot.limits.velocity)
 
     @property
     def n(self) -> int:
+        """Number of joints."""
         return self.effort.size
 
+    @property
+    def speed_limits(self) -> np.ndarray:
+        """``velocity``, rad/s (m/s)."""
+        return self.velocity.copy()
+
     def inequalities(self):
+        """Rows ``+-tau <= effort`` and ``+-qdot <= velocity``."""
         one, zero = np.ones(self.n), np.zeros(self.n)
         c_tau = np.stack([one, -one, zero, zero])
         c_v = np.stack([zero, zero, one, -one])
@@ -124,16 +152,17 @@ class BoxActuators(ActuatorModel):
         return c_tau, c_v, rhs
 
     def row_names(self):
+        """Names of the four rows of :meth:`inequalities`."""
         return ["torque upper", "torque lower", "speed upper", "speed lower"]
 
     def torque_bounds(self, qdot):
+        """``(-effort, effort)`` where ``|qdot| <= velocity``; an empty interval elsewhere."""
         qdot = np.asarray(qdot, dtype=float)
         ok = np.abs(qdot) <= self.velocity
-        upper = np.where(ok, self.effort, -np.inf) * np.ones_like(qdot)
-        lower = np.where(ok, -self.effort, np.inf) * np.ones_like(qdot)
-        return lower, upper
+        return np.where(ok, -self.effort, np.inf), np.where(ok, self.effort, -np.inf)
 
     def to_dict(self):
+        """``{"model": "box", "effort": [...], "velocity": [...]}``."""
         return {"model": "box", "effort": self.effort.tolist(), "velocity": self.velocity.tolist()}
 
 
@@ -158,21 +187,28 @@ class LinearTorqueSpeed(ActuatorModel):
         no_load_speed: Sequence[float],
         peak_torque: Sequence[float] | None = None,
     ) -> None:
-        k1 = np.asarray(stall_torque, dtype=float).reshape(-1)
-        self.stall_torque = _positive_vector(k1, k1.size, "stall_torque")
-        self.no_load_speed = _positive_vector(no_load_speed, k1.size, "no_load_speed")
+        self.stall_torque = _positive_vector(stall_torque, None, "stall_torque")
+        n = self.stall_torque.size
+        self.no_load_speed = _positive_vector(no_load_speed, n, "no_load_speed")
         self.peak_torque = (
-            None if peak_torque is None else _positive_vector(peak_torque, k1.size, "peak_torque")
+            None if peak_torque is None else _positive_vector(peak_torque, n, "peak_torque")
         )
 
     @classmethod
     def from_robot(cls, robot: Robot, peak_torque=None) -> LinearTorqueSpeed:
-        """Stall torque = the URDF's effort, no-load speed = the URDF's velocity."""
+        """Stall torque = the URDF's effort, no-load speed = the URDF's velocity.
+
+        Raises
+        ------
+        LimitError
+            Naming each joint whose effort or velocity limit is missing or absurd.
+        """
         require_limits(robot, ("effort", "velocity"))
         return cls(robot.limits.effort, robot.limits.velocity, peak_torque)
 
     @property
     def n(self) -> int:
+        """Number of joints."""
         return self.stall_torque.size
 
     @property
@@ -180,7 +216,13 @@ class LinearTorqueSpeed(ActuatorModel):
         """``K2`` (N m s/rad)."""
         return self.stall_torque / self.no_load_speed
 
+    @property
+    def speed_limits(self) -> np.ndarray:
+        """``no_load_speed`` (= ``K1 / K2``), rad/s: the rows allow no faster motion."""
+        return self.no_load_speed.copy()
+
     def inequalities(self):
+        """Rows ``+-tau +- K2 qdot <= K1``, then ``+-tau <= peak_torque`` when given."""
         one = np.ones(self.n)
         k1, k2 = self.stall_torque, self.torque_speed_slope
         c_tau = [one, one, -one, -one]
@@ -194,6 +236,7 @@ class LinearTorqueSpeed(ActuatorModel):
         return np.stack(c_tau), np.stack(c_v), np.stack(rhs)
 
     def row_names(self):
+        """Names of the rows of :meth:`inequalities`."""
         names = [
             "torque-speed (+tau, +qdot)",
             "torque-speed (+tau, -qdot)",
@@ -205,6 +248,7 @@ class LinearTorqueSpeed(ActuatorModel):
         return names
 
     def torque_bounds(self, qdot):
+        """``+-(K1 - K2 |qdot|)``, capped by ``peak_torque``; empty beyond the no-load speed."""
         qdot = np.asarray(qdot, dtype=float)
         upper = self.stall_torque - self.torque_speed_slope * np.abs(qdot)
         if self.peak_torque is not None:
@@ -212,6 +256,7 @@ class LinearTorqueSpeed(ActuatorModel):
         return -upper, upper
 
     def to_dict(self):
+        """``{"model": "linear", "stall_torque": [...], "no_load_speed": [...]}`` (+ peak)."""
         d = {
             "model": "linear",
             "stall_torque": self.stall_torque.tolist(),
@@ -222,11 +267,29 @@ class LinearTorqueSpeed(ActuatorModel):
         return d
 
 
-def actuators_from_dict(data: dict, robot: Robot | None = None) -> ActuatorModel:
+def actuators_from_dict(data: Mapping, robot: Robot | None = None) -> ActuatorModel:
     """Build an actuator model from :meth:`ActuatorModel.to_dict` or a task file's table.
 
-    Missing numbers are taken from ``robot``'s URDF limits when a robot is given.
+    Parameters
+    ----------
+    data : mapping
+        ``model`` (``"box"``, the default, or ``"linear"``) and the model's numbers:
+        ``effort``/``velocity`` for ``box``; ``stall_torque``/``no_load_speed`` and
+        optionally ``peak_torque`` for ``linear``.
+    robot : Robot, optional
+        Missing numbers are taken from its URDF limits (effort -> stall torque, velocity ->
+        no-load speed), and every vector must have one entry per joint of it.
+
+    Raises
+    ------
+    InputError
+        Unknown model or key, missing numbers without a robot, wrong lengths, non-positive
+        values.
+    LimitError
+        A number taken from the robot whose URDF limit is missing or absurd.
     """
+    if not isinstance(data, Mapping):
+        raise InputError(f"actuators: expected a table (mapping), got {type(data).__name__}")
     data = dict(data)
     kind = data.pop("model", "box")
     if kind == "box":
@@ -235,12 +298,19 @@ def actuators_from_dict(data: dict, robot: Robot | None = None) -> ActuatorModel
         allowed = {"stall_torque", "no_load_speed", "peak_torque"}
     else:
         raise InputError(f"actuators: unknown model {kind!r}; use 'box' or 'linear'")
-    unknown = sorted(set(data) - allowed)
+    unknown = sorted(map(str, set(data) - allowed))
     if unknown:
         raise InputError(
             f"actuators: unknown key(s) {', '.join(unknown)} for model {kind!r}; allowed: "
-            f"{', '.join(sorted(allowed))}"
+            f"model, {', '.join(sorted(allowed))}"
         )
+    if robot is not None:
+        for key, values in data.items():
+            if values is not None and np.size(values) != robot.nv:
+                raise InputError(
+                    f"actuators: {key} has {np.size(values)} values; robot {robot.name!r} has "
+                    f"{robot.nv} joints ({', '.join(robot.joint_names)})"
+                )
     if kind == "box":
         if robot is not None and ("effort" not in data or "velocity" not in data):
             missing = [w for w in ("effort", "velocity") if w not in data]
