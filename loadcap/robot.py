@@ -177,7 +177,10 @@ class Robot:
         return q
 
     def coordinates(self, q: np.ndarray) -> np.ndarray:
-        """Joint coordinates ``(n,)`` of a Pinocchio configuration ``q`` ``(nq,)``."""
+        """Joint coordinates ``(n,)`` of a Pinocchio configuration ``q`` ``(nq,)``.
+
+        Continuous joints' angles come back in ``(-pi, pi]``.
+        """
         q = np.asarray(q, dtype=float)
         if q.shape != (self.model.nq,):
             raise InputError(
@@ -265,7 +268,13 @@ def example_robot_urdf(name: str) -> Path:
             "serial arms only"
         )
     rel = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
-    return (Path(getModelPath(rel)) / rel).resolve()
+    try:
+        root = getModelPath(rel)
+    except OSError as exc:
+        raise ModelError(
+            f"example-robot-data robot {name!r}: its URDF {rel!r} is not installed ({exc})"
+        ) from None
+    return (Path(root) / rel).resolve()
 
 
 # --------------------------------------------------------------------------------------

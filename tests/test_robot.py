@@ -399,6 +399,7 @@ def test_limits_of_the_wrong_length(kwargs, word):
 
 def test_bad_limits_are_reported():
     robot = load_robot(bad("bad_limits.urdf"), "l4")
+    assert robot.joint_kinds == ["revolute", "revolute", "continuous", "prismatic"]
     problems = robot.limit_problems
     joined = "\n".join(problems)
     assert any("'j1'" in p and "effort" in p for p in problems), joined
@@ -462,3 +463,46 @@ def test_check_inertia_accepts_edge_cases():
     check_inertia(0.0, np.zeros((3, 3)), "point")
     check_inertia(2.0, np.diag([1.0, 1.0, 2.0]), "thin disc")  # triangle inequality, equality
     check_inertia(2.0, np.diag([0.0, 1.0, 1.0]), "thin rod")
+
+
+RCP3 = (URDF_DIR / "rcp3.urdf").read_text()
+
+
+@pytest.mark.parametrize(
+    "old, new, words",
+    [
+        ('type="prismatic"', 'type="screw"', ["'slide'", "'screw'"]),
+        ('<link name="tool"/>', '<link name="tool"/><link name="upper"/>', ["'upper'", "twice"]),
+        ('<link name="tool"/>', '<link name="tool"/><link name="stray"/>', ["'stray'", "root"]),
+        ('<mass value="2"/>', "", ["'fore'", "<mass>"]),
+        ('<mass value="2"/>', '<mass value="two"/>', ["'fore'", "'two'"]),
+        ('ixx="0.02"', 'ixx="big"', ["'fore'", "ixx"]),
+        ('effort="20"', 'effort="lots"', ["'wrist'", "effort"]),
+        ('xyz="0 1 0"', 'xyz="0 0 0"', ["'wrist'", "zero"]),
+        ('xyz="0.3 0 0"', 'xyz="0.3 0"', ["'slide'", "xyz"]),
+        ('<child link="fore"/>', '<child link="forearm"/>', ["'wrist'", "'forearm'"]),
+    ],
+)
+def test_more_bad_urdfs(tmp_path, old, new, words):
+    assert old in RCP3
+    path = tmp_path / "broken.urdf"
+    path.write_text(RCP3.replace(old, new, 1))
+    with pytest.raises(ModelError) as info:
+        load_robot(path, "tool")
+    for word in ["broken.urdf", *words]:
+        assert word in str(info.value)
+
+
+def test_patched_urdf_builds_the_same_model(tmp_path):
+    """Filling in an absent effort changes nothing but that limit."""
+    path = tmp_path / "no_effort.urdf"
+    path.write_text(RCP3.replace('effort="100" ', ""))
+    patched = load_robot(path, "tool")
+    original = load_robot(URDF_DIR / "rcp3.urdf", "tool")
+    assert patched.limit_problems == ["joint 'slide' has effort limit missing (not in the URDF)"]
+    for j in range(1, original.model.njoints):
+        assert patched.model.inertias[j] == original.model.inertias[j]
+        assert patched.model.jointPlacements[j] == original.model.jointPlacements[j]
+    assert patched.payload_placement == original.payload_placement
+    fixed = load_robot(path, "tool", effort_limits=[40, 20, 100])
+    assert fixed.limit_problems == [] and fixed.limits == original.limits
