@@ -567,11 +567,15 @@ def load_robot(
     Returns
     -------
     Robot
+        Limits that are absent from the URDF (a revolute/prismatic joint without
+        ``effort`` or ``velocity``, which urdfdom alone would refuse), 0, infinite or
+        beyond ``ABSURD_LIMIT`` and not replaced are listed in ``limit_problems``.
 
     Raises
     ------
     InputError
-        Unknown robot name, limits of the wrong length, unknown locked joint.
+        Unknown robot name, missing file, limits of the wrong length, unknown locked joint
+        or a locked value that is not a finite number, payload frame fixed to the base.
     ModelError
         A URDF that does not parse, is not a serial fixed-base arm, or has unphysical links.
     FrameNotFound
