@@ -54,7 +54,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from .actuators import ActuatorModel
-from .capacity import CarriedPayload, payload_along
+from .capacity import CarriedPayload, carried_payload, range_violation, row_coefficients
 from .dynamics.pinocchio_ import Linearisation, PinocchioDynamics
 from .lp import solve_lp
 from .settings import SolverSettings
@@ -87,6 +87,8 @@ class Iterate:
         Torques of the LP that produced it (its linear model), N m.
     payload_lp_kg : float
         Payload of that LP (kg).
+    tau : (K, n) array
+        Torques of the trajectory with its payload (nonlinear dynamics), N m.
     """
 
     trajectory: Trajectory
@@ -94,6 +96,7 @@ class Iterate:
     terminal_error: np.ndarray
     tau_lp: np.ndarray | None = None
     payload_lp_kg: float = math.nan
+    tau: np.ndarray | None = None
 
     @property
     def payload_kg(self) -> float:
@@ -136,6 +139,7 @@ class ILPOutcome:
     history: list[IterationRecord] = field(default_factory=list)
     timing_s: dict[str, float] = field(default_factory=dict)
     blocking: str = ""
+    accepted: list[tuple[int, Iterate]] = field(default_factory=list)
 
 
 def _violation(use_at_zero: np.ndarray) -> float:
@@ -177,12 +181,18 @@ class PayloadILP:
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self, trajectory: Trajectory, tau_lp=None, payload_lp=math.nan) -> Iterate:
+        """The iterate of ``trajectory``: its payload in closed form (payload_along)."""
         t0 = time.perf_counter()
-        carried = payload_along(self.dynamics, trajectory, self.actuators, tolerance=self.settings.violation_tolerance)
+        tau_robot, w = self.dynamics.split(trajectory.q, trajectory.v, trajectory.a)
+        g, s = row_coefficients(self.actuators, tau_robot, w, trajectory.v)
+        carried = carried_payload(
+            g, s, range_violation(self.dynamics.robot, trajectory.q), self.settings.violation_tolerance
+        )
+        mass = carried.payload_kg if np.isfinite(carried.payload_kg) else 0.0
         b = self.boundary
         err = np.concatenate([np.abs(trajectory.q[-1] - b.goal), np.abs(trajectory.v[-1] - b.goal_velocity)])
         self.timing["evaluation"] += time.perf_counter() - t0
-        return Iterate(trajectory, carried, err, tau_lp, payload_lp)
+        return Iterate(trajectory, carried, err, tau_lp, payload_lp, tau_robot + mass * w)
 
     def merit(self, it: Iterate) -> float:
         c = it.carried
@@ -237,6 +247,7 @@ class PayloadILP:
         status, message = "max_iterations", ""
         lp_failures = 0
         lp_tau: np.ndarray | None = None
+        accepted_list: list[tuple[int, Iterate]] = [(0, current)]
 
         try:
             for iteration in range(1, s.max_iterations + 1):
@@ -308,6 +319,7 @@ class PayloadILP:
 
                 if accepted:
                     current = candidate
+                    accepted_list.append((iteration, candidate))
                     if phase == "restore":
                         restore_merit = new_restore
                         if candidate.carried.feasible:
@@ -354,12 +366,9 @@ class PayloadILP:
             message = f"{STATUSES['infeasible']}: {blocking}"
         elif not message:
             message = STATUSES[status]
-        if best is not current and best.carried.feasible:
-            # the best iterate is what we report; its LP torques are its own LP's
-            pass
         timing = dict(self.timing)
         timing["loop"] = time.perf_counter() - start_clock
-        return ILPOutcome(status, message, best, initial_it, history, timing, blocking)
+        return ILPOutcome(status, message, best, initial_it, history, timing, blocking, accepted_list)
 
     def describe_blocking(self, trajectory: Trajectory) -> str:
         """Name the most violated limit of ``trajectory`` at zero payload."""

@@ -1,0 +1,249 @@
+"""The answer: :class:`PayloadResult`, and its JSON file.
+
+JSON layout (names fixed, SI units, radians, arrays time-major ``(K, n)``, one coordinate
+per degree of freedom, angles for continuous joints; non-finite numbers are ``null``):
+
+``payload_kg``            the largest payload found (kg); meaningful as an answer only
+                          when ``status`` is ``converged``
+``payload_before_kg``     what the starting trajectory can carry ("before optimisation")
+``status``, ``message``   how the run ended, in words (see :data:`STATUS_TEXT`)
+``t``, ``q``, ``v``, ``a`` the final trajectory at the nodes
+``tau``                   the LP torques at the nodes (the linear model of the last LP)
+``tau_check``             the correction torques: RNEA with the payload on ``(q, v, a)``
+``initial``               the starting trajectory (``t``, ``q``, ``v``, ``a``, ``tau``)
+``history``               one entry per LP: ``payload_kg``, predicted and actual gain,
+                          ratio, accepted, trust radius, step, violation, LP status and time
+``iterates``              accepted iterates: iteration, ``payload_kg``, ``tau`` (for plots)
+``verification``          the three checks of :mod:`loadcap.verify`
+``timing_s``              seconds: ``linearisation``, ``assembly``, ``lp``, ``evaluation``,
+                          ``verification``, ``total``
+``task``                  the task, as :meth:`loadcap.task.Task.to_dict` gives it
+``joint_names``, ``version``
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+
+STATUS_TEXT = {
+    "converged": "converged and verified against the nonlinear dynamics",
+    "unverified": "the iteration converged but the verification failed (see verification.reasons)",
+    "max_iterations": "stopped at the iteration limit; the payload is that of the last verified iterate",
+    "time_limit": "stopped at the time limit; the payload is that of the last verified iterate",
+    "stalled": "the trust region collapsed before convergence",
+    "lp_failure": "the LP back-end failed; the payload is that of the last verified iterate",
+    "interrupted": "interrupted; the payload is that of the last verified iterate",
+    "infeasible": "the motion is impossible even with zero payload",
+}
+
+_ARRAYS = ("t", "q", "v", "a", "tau", "tau_check")
+
+
+def _finite_or_none(x):
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+@dataclass
+class PayloadResult:
+    """Outcome of :func:`loadcap.solve`.
+
+    Attributes
+    ----------
+    status : str
+        ``converged`` (the only success), ``unverified``, ``max_iterations``, ``time_limit``,
+        ``stalled``, ``lp_failure``, ``interrupted`` or ``infeasible``.
+    message : str
+        The status in words, with the reason.
+    payload_kg : float
+        Largest payload found (kg).
+    payload_before_kg : float
+        Largest payload of the starting trajectory (kg).
+    t : (K,) array, s
+    q, v, a : (K, n) arrays
+        Final trajectory (rad, rad/s, rad/s^2; m for prismatic joints).
+    tau : (K, n) array, N m
+        LP torques.
+    tau_check : (K, n) array, N m
+        Correction torques (RNEA with the payload).
+    initial : dict
+        Starting trajectory: ``t``, ``q``, ``v``, ``a``, ``tau`` (lists).
+    history : list of dict
+        One entry per LP.
+    iterates : list of dict
+        Accepted iterates (``iteration``, ``payload_kg``, ``tau``).
+    verification : dict
+    timing_s : dict
+    task : dict
+    joint_names : list of str
+    """
+
+    status: str
+    message: str
+    payload_kg: float
+    payload_before_kg: float
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    tau: np.ndarray
+    tau_check: np.ndarray
+    initial: dict = field(default_factory=dict)
+    history: list = field(default_factory=list)
+    iterates: list = field(default_factory=list)
+    verification: dict = field(default_factory=dict)
+    timing_s: dict = field(default_factory=dict)
+    task: dict = field(default_factory=dict)
+    joint_names: list = field(default_factory=list)
+    version: str = ""
+
+    @property
+    def success(self) -> bool:
+        """True only for a converged and verified answer."""
+        return self.status == "converged"
+
+    @property
+    def iterations(self) -> int:
+        """Number of LPs solved."""
+        return len(self.history)
+
+    # ------------------------------------------------------------------ JSON
+    def to_dict(self) -> dict:
+        data = {
+            "payload_kg": _finite_or_none(float(self.payload_kg)),
+            "payload_before_kg": _finite_or_none(float(self.payload_before_kg)),
+            "status": self.status,
+            "message": self.message,
+            "iterations": self.iterations,
+        }
+        for name in _ARRAYS:
+            data[name] = np.asarray(getattr(self, name), dtype=float).tolist()
+        data.update(
+            initial=self.initial,
+            history=self.history,
+            iterates=self.iterates,
+            verification=self.verification,
+            timing_s=self.timing_s,
+            task=self.task,
+            joint_names=list(self.joint_names),
+            version=self.version,
+        )
+        return data
+
+    def to_json(self, path: str | os.PathLike | None = None, indent: int | None = 1) -> str:
+        """The JSON text; written to ``path`` atomically (temporary file, then rename)."""
+        text = json.dumps(self.to_dict(), indent=indent, allow_nan=False)
+        if path is not None:
+            path = Path(path)
+            directory = path.parent if str(path.parent) else Path(".")
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
+            try:
+                with os.fdopen(fd, "w") as fh:
+                    fh.write(text)
+                    fh.flush()
+                    os.fsync(fh.fileno())
+                os.replace(tmp, path)
+            except BaseException:
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+                raise
+        return text
+
+    @classmethod
+    def from_dict(cls, data: dict) -> PayloadResult:
+        try:
+            arrays = {name: np.asarray(data[name], dtype=float) for name in _ARRAYS}
+            payload = data["payload_kg"]
+            before = data.get("payload_before_kg")
+            return cls(
+                status=data["status"],
+                message=data.get("message", ""),
+                payload_kg=math.nan if payload is None else float(payload),
+                payload_before_kg=math.nan if before is None else float(before),
+                initial=data.get("initial", {}),
+                history=data.get("history", []),
+                iterates=data.get("iterates", []),
+                verification=data.get("verification", {}),
+                timing_s=data.get("timing_s", {}),
+                task=data.get("task", {}),
+                joint_names=data.get("joint_names", []),
+                version=data.get("version", ""),
+                **arrays,
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"not a loadcap result: {exc}") from None
+
+    @classmethod
+    def from_json(cls, source: str | os.PathLike) -> PayloadResult:
+        """Read a result from a JSON file path (or from JSON text)."""
+        text = None
+        if isinstance(source, (str, os.PathLike)) and not str(source).lstrip().startswith("{"):
+            path = Path(source)
+            if not path.is_file():
+                raise InputError(f"result file {str(path)!r} does not exist")
+            text = path.read_text()
+        else:
+            text = str(source)
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise InputError(f"not a JSON result file ({exc})") from None
+        if not isinstance(data, dict):
+            raise InputError("not a loadcap result: the JSON is not an object")
+        return cls.from_dict(data)
+
+    # ------------------------------------------------------------------ text
+    def summary(self) -> str:
+        """Human-readable summary (what the CLI prints on stdout)."""
+        v = self.verification or {}
+        lines = [
+            f"task:            {self.task.get('name', '?')}",
+            f"status:          {self.status} ({self.message})",
+            f"payload:         {self.payload_kg:.4f} kg",
+            f"before optimisation (starting trajectory): {self.payload_before_kg:.4f} kg",
+            f"iterations:      {self.iterations} LPs",
+        ]
+        if v:
+            tol = v.get("tolerances", {})
+            lines.append("verification:")
+            corr = v.get("correction_max")
+            if corr is not None:
+                lines.append(
+                    f"  correction torques (RNEA vs LP):     {100 * corr:.3g} % of the torque limit "
+                    f"(tolerance {100 * tol.get('correction', math.nan):.3g} %)"
+                )
+            if v.get("correction_rl_max") is not None:
+                lines.append(
+                    f"  correction torques (R-L model vs LP): {100 * v['correction_rl_max']:.3g} %; "
+                    f"the two models differ by {v['model_discrepancy']:.2g} of the limit"
+                )
+            if v.get("dense_use_max") is not None:
+                lines.append(
+                    f"  limit use at the nodes {v['node_use_max']:.6f}; on a {v['dense_factor']}x denser grid "
+                    f"{v['dense_use_max']:.4f} (accepted up to {1 + tol.get('dense', math.nan):.4f})"
+                )
+            sim = v.get("simulation") or {}
+            if sim.get("terminal_position_error") is not None:
+                lines.append(
+                    f"  forward simulation under the LP torques: terminal error "
+                    f"{sim['terminal_position_error']:.3g} rad, {sim['terminal_velocity_error']:.3g} rad/s"
+                )
+            for reason in v.get("reasons", []):
+                lines.append(f"  FAILED: {reason}")
+        timing = self.timing_s or {}
+        if timing:
+            parts = ", ".join(
+                f"{k} {timing[k]:.3f}" for k in ("linearisation", "assembly", "lp", "evaluation", "verification") if k in timing
+            )
+            lines.append(f"time:            {timing.get('total', math.nan):.3f} s ({parts})")
+        return "\n".join(lines)
