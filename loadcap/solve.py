@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from . import __version__
+from ._version import __version__
 from .capacity import payload_along
 from .dynamics.pinocchio_ import PinocchioDynamics
 from .errors import LoadcapError
