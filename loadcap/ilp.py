@@ -186,13 +186,23 @@ class PayloadILP:
         tau_robot, w = self.dynamics.split(trajectory.q, trajectory.v, trajectory.a)
         g, s = row_coefficients(self.actuators, tau_robot, w, trajectory.v)
         carried = carried_payload(
-            g, s, range_violation(self.dynamics.robot, trajectory.q), self.settings.violation_tolerance
+            g,
+            s,
+            range_violation(self.dynamics.robot, trajectory.q),
+            self.settings.violation_tolerance,
         )
         mass = carried.payload_kg if np.isfinite(carried.payload_kg) else 0.0
         b = self.boundary
-        err = np.concatenate([np.abs(trajectory.q[-1] - b.goal), np.abs(trajectory.v[-1] - b.goal_velocity)])
+        err = np.concatenate(
+            [np.abs(trajectory.q[-1] - b.goal), np.abs(trajectory.v[-1] - b.goal_velocity)]
+        )
         self.timing["evaluation"] += time.perf_counter() - t0
         return Iterate(trajectory, carried, err, tau_lp, payload_lp, tau_robot + mass * w)
+
+    def terminal_cost(self, error: np.ndarray) -> float:
+        """``W.e`` of the soft terminal for errors ``(2n,)``."""
+        n = self.dynamics.n
+        return float(self.weights[0] @ error[:n] + self.weights[1] @ error[n:])
 
     def merit(self, it: Iterate) -> float:
         c = it.carried
@@ -201,8 +211,7 @@ class PayloadILP:
         # violations within the tolerance are round-off of the verified answer, not a loss
         m = c.payload_kg - self.penalty * max(0.0, c.violation - self.settings.violation_tolerance)
         if self.soft:
-            n = self.dynamics.n
-            m -= float(self.weights[0] @ it.terminal_error[:n] + self.weights[1] @ it.terminal_error[n:])
+            m -= self.terminal_cost(it.terminal_error)
         return m
 
     def restoration_merit(self, trajectory: Trajectory) -> float:
@@ -221,7 +230,15 @@ class PayloadILP:
             if trajectory.scheme == "euler":
                 a[-1] = 0.0
             return Trajectory(trajectory.t.copy(), q, v, a, trajectory.scheme)
-        return project_to_goal(a, b.start, b.start_velocity, b.goal, b.goal_velocity, trajectory.duration, trajectory.scheme)
+        return project_to_goal(
+            a,
+            b.start,
+            b.start_velocity,
+            b.goal,
+            b.goal_velocity,
+            trajectory.duration,
+            trajectory.scheme,
+        )
 
     # ------------------------------------------------------------------ loop
     def run(self, initial: Trajectory) -> ILPOutcome:
@@ -231,11 +248,15 @@ class PayloadILP:
         T = initial.duration
         span = float(np.max(np.abs(b.goal - b.start))) if n else 0.0
         q_scale = span if span > 1e-6 else 1.0
-        robot_mass = sum(float(self.dynamics.robot.model.inertias[j].mass) for j in range(1, self.dynamics.robot.model.njoints))
+        robot_mass = sum(
+            float(self.dynamics.robot.model.inertias[j].mass)
+            for j in range(1, self.dynamics.robot.model.njoints)
+        )
         m_scale = max(1.0, 0.1 * robot_mass)
         self.penalty = 1e3 * m_scale
         radius = s.initial_trust_radius
         failed_radius = math.inf
+        damping_factor = s.step_damping
         start_clock = time.perf_counter()
 
         current = self.evaluate(initial)
@@ -259,12 +280,20 @@ class PayloadILP:
                 t0 = time.perf_counter()
                 lin = self.dynamics.linearise(traj.q, traj.v, traj.a, m0)
                 t1 = time.perf_counter()
-                layout = Layout(K, n, soft=self.soft, restoration=phase == "restore")
+                damping = damping_factor * max(1.0, m0) / (K * n) if phase == "payload" else 0.0
+                layout = Layout(K, n, soft=self.soft, restoration=phase == "restore", damped=damping > 0)
                 trust = TrustRegion(radius, q_scale, q_scale / T, q_scale / T**2, m_scale)
                 problem = build_lp(
-                    layout, traj, m0, lin, self.actuators, b, trust,
+                    layout,
+                    traj,
+                    m0,
+                    lin,
+                    self.actuators,
+                    b,
+                    trust,
                     weights=self.weights if self.soft else None,
                     fixed_payload=phase == "restore",
+                    step_penalty=damping,
                 )
                 t2 = time.perf_counter()
                 lp = solve_lp(problem, s.lp_solver)
@@ -273,8 +302,20 @@ class PayloadILP:
                 self.timing["lp"] += lp.solve_time_s
                 if not lp.found:
                     lp_failures += 1
-                    record = IterationRecord(iteration, phase, best.payload_kg, math.nan, math.nan, math.nan,
-                                             False, radius, math.nan, math.nan, lp.status, lp.solve_time_s)
+                    record = IterationRecord(
+                        iteration,
+                        phase,
+                        best.payload_kg,
+                        math.nan,
+                        math.nan,
+                        math.nan,
+                        False,
+                        radius,
+                        math.nan,
+                        math.nan,
+                        lp.status,
+                        lp.solve_time_s,
+                    )
                     history.append(record)
                     if self.callback:
                         self.callback(record)
@@ -295,11 +336,11 @@ class PayloadILP:
                 lp_tau = linearised_torque(lin, dq, dv, da, dm)
                 if phase == "payload":
                     merit0 = self.merit(current)
+                    # the model's gain in the merit (the damping price is not a gain)
+                    predicted = dm
                     if self.soft:
-                        e0 = float(self.weights[0] @ current.terminal_error[:n] + self.weights[1] @ current.terminal_error[n:])
-                        predicted = e0 - lp.objective
-                    else:
-                        predicted = -lp.objective
+                        e1 = d[layout.slices()["e"]]
+                        predicted -= self.terminal_cost(e1) - self.terminal_cost(current.terminal_error)
                     candidate = self.evaluate(trial_traj, lp_tau, m0 + dm)
                     actual = self.merit(candidate) - merit0
                     violation = candidate.carried.violation
@@ -314,7 +355,11 @@ class PayloadILP:
                 # criticality: the LP model's gain over a unit trust region is at most
                 # predicted / min(radius, 1) (the gain is concave in the radius)
                 criticality = predicted / min(radius, 1.0)
-                tolerance = s.improvement_tolerance * max(1.0, m0) if phase == "payload" else s.violation_tolerance * 1e-3
+                tolerance = (
+                    s.improvement_tolerance * max(1.0, m0)
+                    if phase == "payload"
+                    else s.violation_tolerance * 1e-3
+                )
                 stationary = criticality <= tolerance
 
                 if accepted:
@@ -326,19 +371,32 @@ class PayloadILP:
                             phase = "payload"
                     if ratio > s.grow_ratio and scaled >= 0.9 * radius:
                         # grow, but not straight back to a radius that just failed
-                        radius = min(2.0 * radius, s.max_trust_radius, max(radius, 0.8 * failed_radius))
+                        radius = min(
+                            2.0 * radius, s.max_trust_radius, max(radius, 0.8 * failed_radius)
+                        )
                         failed_radius *= 1.5
                     elif ratio < s.shrink_ratio:
                         radius = max(0.5 * scaled, 0.25 * radius)
                 else:
                     failed_radius = min(scaled, radius)
                     radius = max(0.5 * failed_radius, 0.1 * radius) if scaled > 0 else 0.5 * radius
-                if current.carried.feasible and (not best.carried.feasible or self.merit(current) >= self.merit(best)):
+                if current.carried.feasible and (
+                    not best.carried.feasible or self.merit(current) >= self.merit(best)
+                ):
                     best = current
                 record = IterationRecord(
-                    iteration, phase if accepted else ("payload" if phase == "payload" else "restore"),
-                    current.payload_kg, predicted, actual, ratio, bool(accepted), radius, scaled,
-                    violation, lp.status, lp.solve_time_s,
+                    iteration,
+                    phase if accepted else ("payload" if phase == "payload" else "restore"),
+                    current.payload_kg,
+                    predicted,
+                    actual,
+                    ratio,
+                    bool(accepted),
+                    radius,
+                    scaled,
+                    violation,
+                    lp.status,
+                    lp.solve_time_s,
                 )
                 history.append(record)
                 if self.callback:
@@ -346,6 +404,11 @@ class PayloadILP:
                 if phase == "restore" and stationary and not accepted:
                     status = "infeasible"
                     break
+                if phase == "payload" and damping_factor > 0 and stationary:
+                    # the damped LP stalls before the undamped one: relax the damping, and
+                    # declare convergence only on the undamped LP
+                    damping_factor = 0.0 if damping_factor < 1e-3 * s.step_damping else 0.1 * damping_factor
+                    continue
                 if phase == "payload" and (stationary or (accepted and scaled <= s.step_tolerance)):
                     if current.carried.feasible:
                         status = "converged"
@@ -368,7 +431,9 @@ class PayloadILP:
             message = STATUSES[status]
         timing = dict(self.timing)
         timing["loop"] = time.perf_counter() - start_clock
-        return ILPOutcome(status, message, best, initial_it, history, timing, blocking, accepted_list)
+        return ILPOutcome(
+            status, message, best, initial_it, history, timing, blocking, accepted_list
+        )
 
     def describe_blocking(self, trajectory: Trajectory) -> str:
         """Name the most violated limit of ``trajectory`` at zero payload."""

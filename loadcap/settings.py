@@ -91,6 +91,7 @@ class SolverSettings:
     accept_ratio: float = 0.05
     grow_ratio: float = 0.75
     shrink_ratio: float = 0.25
+    step_damping: float = 0.0
     step_tolerance: float = 1e-6
     improvement_tolerance: float = 1e-4
     violation_tolerance: float = 1e-6
@@ -112,13 +113,23 @@ class SolverSettings:
         if self.scheme not in SCHEMES:
             raise InputError(f"scheme must be one of {', '.join(SCHEMES)}, got {self.scheme!r}")
         if self.terminal not in TERMINALS:
-            raise InputError(f"terminal must be one of {', '.join(TERMINALS)}, got {self.terminal!r}")
+            raise InputError(
+                f"terminal must be one of {', '.join(TERMINALS)}, got {self.terminal!r}"
+            )
         for name in ("position_weight", "velocity_weight"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 1):
-                raise InputError(f"{name} must be a finite number > 1 (the seed's W > 1), got {value!r}")
-        if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, int) or self.max_iterations < 1:
-            raise InputError(f"max_iterations must be a positive integer, got {self.max_iterations!r}")
+                raise InputError(
+                    f"{name} must be a finite number > 1 (the seed's W > 1), got {value!r}"
+                )
+        if (
+            isinstance(self.max_iterations, bool)
+            or not isinstance(self.max_iterations, int)
+            or self.max_iterations < 1
+        ):
+            raise InputError(
+                f"max_iterations must be a positive integer, got {self.max_iterations!r}"
+            )
         if not (isinstance(self.time_limit_s, (int, float)) and self.time_limit_s > 0):
             raise InputError(f"time_limit_s must be > 0 s, got {self.time_limit_s!r}")
         positive = (
@@ -139,7 +150,11 @@ class SolverSettings:
             raise InputError("trust radii must satisfy min <= initial <= max")
         if not 0 < self.accept_ratio < self.shrink_ratio < self.grow_ratio < 1:
             raise InputError("ratios must satisfy 0 < accept_ratio < shrink_ratio < grow_ratio < 1")
-        if isinstance(self.dense_factor, bool) or not isinstance(self.dense_factor, int) or self.dense_factor < 1:
+        if (
+            isinstance(self.dense_factor, bool)
+            or not isinstance(self.dense_factor, int)
+            or self.dense_factor < 1
+        ):
             raise InputError(f"dense_factor must be a positive integer, got {self.dense_factor!r}")
         if not isinstance(self.lp_solver, str) or not self.lp_solver:
             raise InputError(f"lp_solver must be a back-end name, got {self.lp_solver!r}")

@@ -71,12 +71,15 @@ class Layout:
         Terminal slacks ``e_q, e_v`` (2n columns) present.
     restoration : bool
         Elastic slacks ``s`` (K n columns, one per node and joint) present.
+    damped : bool
+        Columns ``u >= |da| / S_a`` (K n) present, priced by the step penalty.
     """
 
     nodes: int
     n: int
     soft: bool = False
     restoration: bool = False
+    damped: bool = False
 
     @property
     def block(self) -> int:
@@ -110,16 +113,27 @@ class Layout:
         return self.e_start + (2 * self.n if self.soft else 0)
 
     @property
-    def size(self) -> int:
+    def u_start(self) -> int:
         return self.s_start + (self.block if self.restoration else 0)
+
+    @property
+    def size(self) -> int:
+        return self.u_start + (self.block if self.damped else 0)
 
     def slices(self) -> dict[str, slice]:
         b = self.block
-        out = {"m": slice(0, 1), "q": slice(1, 1 + b), "v": slice(1 + b, 1 + 2 * b), "a": slice(1 + 2 * b, 1 + 3 * b)}
+        out = {
+            "m": slice(0, 1),
+            "q": slice(1, 1 + b),
+            "v": slice(1 + b, 1 + 2 * b),
+            "a": slice(1 + 2 * b, 1 + 3 * b),
+        }
         if self.soft:
             out["e"] = slice(self.e_start, self.e_start + 2 * self.n)
         if self.restoration:
             out["s"] = slice(self.s_start, self.s_start + b)
+        if self.damped:
+            out["u"] = slice(self.u_start, self.u_start + b)
         return out
 
     def pack(self, trajectory: Trajectory, payload_kg: float) -> np.ndarray:
@@ -136,7 +150,12 @@ class Layout:
         """``(dm, dq, dv, da)`` with ``(K, n)`` arrays."""
         sl = self.slices()
         shape = (self.nodes, self.n)
-        return float(d[0]), d[sl["q"]].reshape(shape), d[sl["v"]].reshape(shape), d[sl["a"]].reshape(shape)
+        return (
+            float(d[0]),
+            d[sl["q"]].reshape(shape),
+            d[sl["v"]].reshape(shape),
+            d[sl["a"]].reshape(shape),
+        )
 
 
 @dataclass
@@ -193,7 +212,8 @@ def scheme_rows(layout: Layout, h: float, scheme: str) -> sp.csr_matrix:
         put(2 * (K - 1) * n + last, layout.a(K - 1, last), 1.0)
         m_rows = 2 * (K - 1) * n + n
     return sp.csr_matrix(
-        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(m_rows, layout.size)
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(m_rows, layout.size),
     )
 
 
@@ -229,13 +249,23 @@ def actuator_rows(
         vals = coef * D[:, None, :, :]  # (K, R, n, n)
         blocks.append((row4.reshape(-1), cols.reshape(-1), vals.reshape(-1)))
     # mass column
-    blocks.append((row.reshape(-1), np.zeros(row.size, dtype=int), (ct[None] * lin.w[:, None, :]).reshape(-1)))
+    blocks.append(
+        (row.reshape(-1), np.zeros(row.size, dtype=int), (ct[None] * lin.w[:, None, :]).reshape(-1))
+    )
     # speed term c_v dv_ki
     k3 = np.broadcast_to(np.arange(K)[:, None, None], (K, R, n))
     i3 = np.broadcast_to(np.arange(n)[None, None, :], (K, R, n))
-    blocks.append((row.reshape(-1), layout.v(k3, i3).reshape(-1), np.broadcast_to(cv[None], (K, R, n)).reshape(-1)))
+    blocks.append(
+        (
+            row.reshape(-1),
+            layout.v(k3, i3).reshape(-1),
+            np.broadcast_to(cv[None], (K, R, n)).reshape(-1),
+        )
+    )
     if layout.restoration:
-        blocks.append((row.reshape(-1), (layout.s_start + k3 * n + i3).reshape(-1), -np.ones(row.size)))
+        blocks.append(
+            (row.reshape(-1), (layout.s_start + k3 * n + i3).reshape(-1), -np.ones(row.size))
+        )
     r_all = np.concatenate([b[0] for b in blocks])
     c_all = np.concatenate([b[1] for b in blocks])
     v_all = np.concatenate([b[2] for b in blocks])
@@ -253,6 +283,7 @@ def build_lp(
     trust: TrustRegion,
     weights: tuple[np.ndarray, np.ndarray] | None = None,
     fixed_payload: bool = False,
+    step_penalty: float = 0.0,
 ) -> Problem:
     """Assemble the LP in the step ``d`` about ``(trajectory, payload_kg)``.
 
@@ -272,6 +303,10 @@ def build_lp(
         ``W_q, W_v`` of the soft terminal (``layout.soft``).
     fixed_payload : bool
         Keep ``dm = 0`` (restoration at zero payload).
+    step_penalty : float
+        Price (objective units) of each ``u_j >= |da_j| / S_a`` (``layout.damped``): an
+        l1 damping of the step that keeps the LP from throwing every acceleration to a
+        corner of the trust box for a negligible gain.
 
     Returns
     -------
@@ -308,6 +343,17 @@ def build_lp(
                 vals = np.concatenate([np.full(n, sign), -np.ones(n)])
                 G_parts.append(sp.csr_matrix((vals, (rows, cols)), shape=(n, layout.size)))
                 h_parts.append(-sign * (value - target))
+    if layout.damped:
+        j = np.arange(layout.block)
+        a_cols = 1 + 2 * layout.block + j
+        u_cols = layout.u_start + j
+        for sign in (1.0, -1.0):
+            rows = np.concatenate([j, j])
+            cols = np.concatenate([a_cols, u_cols])
+            vals = np.concatenate([np.full(j.size, sign), np.full(j.size, -trust.a_scale)])
+            G_parts.append(sp.csr_matrix((vals, (rows, cols)), shape=(j.size, layout.size)))
+            h_parts.append(np.zeros(j.size))
+        c[layout.u_start : layout.u_start + layout.block] = step_penalty
     G = sp.vstack(G_parts, format="csc")
     h = np.concatenate(h_parts)
 
@@ -316,7 +362,10 @@ def build_lp(
     A_parts = [E]
     b_parts = [-(E @ x0)]
     idx = np.arange(n)
-    fixed = [(layout.q(0, idx), boundary.start - trajectory.q[0]), (layout.v(0, idx), boundary.start_velocity - trajectory.v[0])]
+    fixed = [
+        (layout.q(0, idx), boundary.start - trajectory.q[0]),
+        (layout.v(0, idx), boundary.start_velocity - trajectory.v[0]),
+    ]
     if not layout.soft:
         fixed += [
             (layout.q(K - 1, idx), boundary.goal - trajectory.q[-1]),
@@ -348,5 +397,7 @@ def build_lp(
         lb[sl["e"]], ub[sl["e"]] = 0.0, big
     if layout.restoration:
         lb[sl["s"]], ub[sl["s"]] = 0.0, big
+    if layout.damped:
+        lb[sl["u"]], ub[sl["u"]] = 0.0, r
     P = sp.csc_matrix((layout.size, layout.size))
     return Problem(P=P, q=c, G=G, h=h, A=A, b=b, lb=lb, ub=ub)
