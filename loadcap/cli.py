@@ -1,0 +1,552 @@
+"""The ``loadcap`` command line.
+
+Subcommands
+-----------
+``loadcap solve TASK.toml [options]``
+    Solve a task file; or, with no task file, the quick form::
+
+        loadcap solve --robot ur5 --frame tool0 --start-deg=0,-100,100,-90,-90,0 \\
+            --goal-deg=45,-80,80,-90,-90,0 --duration 1.0
+
+    (``--urdf FILE`` instead of ``--robot NAME``; vectors comma-separated, one value per
+    degree of freedom; write a vector that starts with a minus sign as ``--opt=-10,20``).
+    Progress (one line per LP) goes to stderr, the summary to stdout.
+``loadcap plot RESULT.json --out DIR [--svg]``
+    Figures of a result file.
+``loadcap robots``
+    The example-robot-data names ``--robot`` and ``[robot] name`` accept.
+``loadcap show TASK.toml``
+    The robot (joints, kinds, limits) and the task as loadcap read it.
+
+Exit status
+-----------
+===  ==========================================================================
+0    ``solve``: status ``converged`` (verified); other subcommands: done
+1    ``solve``: a result that is not a success (``infeasible``, ``unverified``,
+     ``max_iterations``, ``time_limit``, ``stalled``, ``lp_failure``,
+     ``interrupted``); the summary is printed and ``--out`` written all the same.
+     ``plot``: plotting is not available (``loadcap.plots`` or matplotlib missing)
+2    bad input: one line ``loadcap: error: <message>`` on stderr
+3    a bug in loadcap: one line ``loadcap: internal error: ...`` (set
+     ``LOADCAP_DEBUG=1`` for the traceback)
+130  Ctrl-C before any result existed (nothing to write)
+===  ==========================================================================
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import math
+import os
+import signal
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ._version import __version__
+from .errors import InputError, LoadcapError
+
+EXIT_OK = 0
+EXIT_NOT_SUCCESS = 1
+EXIT_BAD_INPUT = 2
+EXIT_INTERNAL = 3
+EXIT_INTERRUPTED = 130
+
+#: options that only make sense without a task file
+_QUICK_OPTIONS = (
+    ("robot", "--robot"),
+    ("urdf", "--urdf"),
+    ("frame", "--frame"),
+    ("start_deg", "--start-deg"),
+    ("start_rad", "--start-rad"),
+    ("goal_deg", "--goal-deg"),
+    ("goal_rad", "--goal-rad"),
+    ("lock", "--lock"),
+    ("stall_torque", "--stall-torque"),
+    ("no_load_speed", "--no-load-speed"),
+)
+
+
+class _UsageError(Exception):
+    """An argparse usage error, turned into one line and exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser whose errors are one line (no multi-line usage block)."""
+
+    def error(self, message: str):  # noqa: D401 - argparse's name
+        hint = ""
+        if "expected one argument" in message:
+            hint = " (write a vector starting with a minus sign as --option=-10,20)"
+        elif "unrecognized arguments" in message and any(
+            w.split("=")[0] in ("--start", "--goal") for w in message.split()
+        ):
+            hint = " (angles need a unit: --start-deg/--start-rad, --goal-deg/--goal-rad)"
+        raise _UsageError(f"{message}{hint}; see '{self.prog} --help'")
+
+
+# --------------------------------------------------------------------------------------
+# parsing helpers
+# --------------------------------------------------------------------------------------
+
+
+def parse_vector(text: str, option: str) -> np.ndarray:
+    """``"0,30,30"`` -> ``array([0., 30., 30.])``; a bad token names ``option`` and itself."""
+    tokens = [tok.strip() for tok in str(text).split(",")]
+    values = []
+    for tok in tokens:
+        try:
+            value = float(tok)
+        except ValueError:
+            raise InputError(
+                f"{option}: {tok!r} is not a number (give comma-separated numbers, e.g. "
+                f"{option}=0,30,30)"
+            ) from None
+        if not math.isfinite(value):
+            raise InputError(f"{option}: {tok!r} is not a finite number")
+        values.append(value)
+    return np.array(values)
+
+
+def _per_joint(values: np.ndarray, robot, option: str) -> np.ndarray:
+    if values.size != robot.nv:
+        raise InputError(
+            f"{option}: expected {robot.nv} values, one per joint "
+            f"({', '.join(robot.joint_names)}), got {values.size}"
+        )
+    return values
+
+
+def _angles(args, side: str, robot) -> np.ndarray:
+    deg, rad = getattr(args, f"{side}_deg"), getattr(args, f"{side}_rad")
+    if deg is None and rad is None:
+        raise InputError(f"the quick form needs --{side}-deg or --{side}-rad")
+    if rad is not None:
+        return _per_joint(parse_vector(rad, f"--{side}-rad"), robot, f"--{side}-rad")
+    values = _per_joint(parse_vector(deg, f"--{side}-deg"), robot, f"--{side}-deg")
+    # prismatic coordinates are metres whatever the option's unit (as in task files)
+    rotary = np.array([kind != "prismatic" for kind in robot.joint_kinds])
+    return np.where(rotary, np.radians(values), values)
+
+
+def _check_duration(value: float) -> None:
+    from .task import MAX_DURATION_S
+
+    if not (math.isfinite(value) and 0 < value <= MAX_DURATION_S):
+        raise InputError(
+            f"--duration: {value:g} s is not a motion time (a positive finite number of "
+            f"seconds, at most {MAX_DURATION_S:g} s)"
+        )
+
+
+def parse_locks(items: Sequence[str] | None) -> dict[str, float]:
+    """``["j1=0", "j2=0.5"]`` -> ``{"j1": 0.0, "j2": 0.5}`` (rad or m)."""
+    locked: dict[str, float] = {}
+    for item in items or ():
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise InputError(f"--lock: expected NAME=VALUE (rad or m), got {item!r}")
+        try:
+            number = float(value)
+        except ValueError:
+            raise InputError(f"--lock {name}: {value.strip()!r} is not a number") from None
+        if not math.isfinite(number):
+            raise InputError(f"--lock {name}: {value.strip()!r} is not a finite number")
+        if name in locked:
+            raise InputError(f"--lock: joint {name!r} is given twice")
+        locked[name] = number
+    return locked
+
+
+# --------------------------------------------------------------------------------------
+# building the task
+# --------------------------------------------------------------------------------------
+
+
+def quick_task(args):
+    """The :class:`~loadcap.task.Task` of the quick form's options."""
+    from .actuators import BoxActuators, actuators_from_dict
+    from .robot import load_robot
+    from .task import Task
+
+    if args.urdf is not None:
+        path = Path(args.urdf)
+        if not path.is_file():
+            raise InputError(f"--urdf: file {args.urdf!r} does not exist")
+        source = str(path)
+    else:
+        source = args.robot
+    robot = load_robot(source, args.frame, parse_locks(args.lock) or None)
+    start = _angles(args, "start", robot)
+    goal = _angles(args, "goal", robot)
+    if args.duration is None:
+        raise InputError("the quick form needs --duration (seconds)")
+    _check_duration(args.duration)
+    if args.stall_torque is None and args.no_load_speed is None:
+        actuators = BoxActuators.from_robot(robot)
+    else:
+        table: dict = {"model": "linear"}
+        for key, option in (
+            ("stall_torque", "--stall-torque"),
+            ("no_load_speed", "--no-load-speed"),
+        ):
+            text = getattr(args, key)
+            if text is not None:  # the other one comes from the URDF
+                table[key] = _per_joint(parse_vector(text, option), robot, option).tolist()
+        actuators = actuators_from_dict(table, robot)
+    return Task(
+        robot=robot,
+        actuators=actuators,
+        start=start,
+        goal=goal,
+        duration=args.duration,
+        name=robot.name,
+        description=f"quick form: {robot.name}, payload at {robot.payload_frame!r}",
+    )
+
+
+def task_of(args):
+    """The task of ``loadcap solve``: the task file or the quick form, settings applied."""
+    from .lp import check_solver
+    from .task import load_task
+
+    quick = [opt for key, opt in _QUICK_OPTIONS if getattr(args, key) not in (None, [])]
+    if args.task is not None:
+        if args.robot is not None or args.urdf is not None:
+            raise InputError(
+                f"give either a task file ({args.task}) or --robot/--urdf (the quick form), "
+                "not both"
+            )
+        if quick:
+            raise InputError(
+                f"{', '.join(quick)} belong(s) to the quick form; with a task file ({args.task}) "
+                "edit the file instead"
+            )
+        if not Path(args.task).exists() and Path(args.task).suffix.lower() != ".toml":
+            raise InputError(
+                f"task file {args.task!r} does not exist (for a robot by name, use "
+                f"--robot {args.task})"
+            )
+        task = load_task(args.task)
+    else:
+        if args.robot is None and args.urdf is None:
+            raise InputError("give a task file, or --robot NAME / --urdf FILE (the quick form)")
+        task = quick_task(args)
+
+    overrides = {
+        key: value
+        for key, value in (
+            ("nodes", args.nodes),
+            ("scheme", args.scheme),
+            ("terminal", args.terminal),
+            ("lp_solver", args.solver),
+            ("max_iterations", args.max_iterations),
+            ("time_limit_s", args.time_limit),
+        )
+        if value is not None
+    }
+    if args.task is not None and args.duration is not None:
+        _check_duration(args.duration)
+        overrides["duration"] = args.duration
+    if overrides:
+        task = task.with_settings(**overrides)  # validates every setting
+    check_solver(task.settings.lp_solver)
+    return task
+
+
+# --------------------------------------------------------------------------------------
+# output
+# --------------------------------------------------------------------------------------
+
+
+def _err(text: str) -> None:
+    print(text, file=sys.stderr, flush=True)
+
+
+def progress_line(record) -> str:
+    """One line of progress for an :class:`~loadcap.ilp.IterationRecord`."""
+
+    def num(x, fmt):
+        return "nan" if x is None or not math.isfinite(x) else format(x, fmt)
+
+    return (
+        f"iteration {record.iteration:3d} ({record.phase})  payload "
+        f"{num(record.payload_kg, '10.4f')} kg  gain predicted {num(record.predicted, '+.4g')} "
+        f"actual {num(record.actual, '+.4g')}  {'accepted' if record.accepted else 'rejected'}  "
+        f"trust radius {num(record.trust_radius, '.3g')}  violation {num(record.violation, '.2g')}"
+    )
+
+
+@contextlib.contextmanager
+def _no_interrupt():
+    """Hold Ctrl-C off while the result file is written (the main thread only)."""
+    try:
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:  # not the main thread: nothing to hold off
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _usual_permissions(path: str) -> None:
+    """Give the file the mode a plain ``open`` would (``to_json``'s temporary file is 0600)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)
+
+
+def _check_out_path(out: str | None) -> None:
+    if out is None:
+        return
+    path = Path(out)
+    if path.is_dir():
+        raise InputError(f"--out: {out!r} is a directory; give a file name (result.json)")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise InputError(f"--out: directory {str(parent)!r} does not exist")
+
+
+def _check_plot_dir(directory: str | None, option: str) -> None:
+    if directory is not None and Path(directory).exists() and not Path(directory).is_dir():
+        raise InputError(f"{option}: {directory!r} exists and is not a directory")
+
+
+def plot(result, directory: str, formats: tuple[str, ...]) -> bool:
+    """Figures of ``result`` in ``directory``; False (and one line on stderr) without plots."""
+    try:
+        from .plots import plot_result
+    except ImportError as exc:
+        _err(f"loadcap: plotting is not available ({exc}); no figures written")
+        return False
+    Path(directory).mkdir(parents=True, exist_ok=True)
+    try:
+        plot_result(result, directory, formats=formats)
+    except ImportError as exc:  # matplotlib itself is imported lazily by plot_result
+        _err(f"loadcap: plotting is not available ({exc}); no figures written")
+        return False
+    return True
+
+
+# --------------------------------------------------------------------------------------
+# subcommands
+# --------------------------------------------------------------------------------------
+
+
+def cmd_solve(args) -> int:
+    from .solve import solve
+
+    _check_out_path(args.out)
+    _check_plot_dir(args.plot, "--plot")
+    task = task_of(args)
+    callback = None if args.quiet else (lambda record: _err(progress_line(record)))
+    try:
+        result = solve(task, callback=callback)
+    except KeyboardInterrupt:
+        # solve() turns Ctrl-C inside its loop into status "interrupted"; this one came
+        # before the loop or during the verification, when no result exists yet
+        _err("loadcap: interrupted before a result existed; nothing written")
+        return EXIT_INTERRUPTED
+    if args.out is not None:  # first, so that nothing after it can lose the result
+        with _no_interrupt():
+            try:
+                result.to_json(args.out)
+                _usual_permissions(args.out)
+            except OSError as exc:
+                print(result.summary())
+                raise InputError(f"--out: cannot write {args.out!r}: {exc.strerror}") from None
+    print(result.summary(), flush=True)
+    if args.out is not None and not args.quiet:
+        _err(f"result written to {args.out}")
+    if args.plot is not None:
+        plot(result, args.plot, ("png",))
+    return EXIT_OK if result.success else EXIT_NOT_SUCCESS
+
+
+def cmd_plot(args) -> int:
+    from .result import PayloadResult
+
+    _check_plot_dir(args.out, "--out")
+    result = PayloadResult.from_json(args.result)
+    formats = ("png", "svg") if args.svg else ("png",)
+    return EXIT_OK if plot(result, args.out, formats) else EXIT_NOT_SUCCESS
+
+
+def cmd_robots(args) -> int:
+    from .robot import example_robot_names
+
+    print("\n".join(example_robot_names()))
+    return EXIT_OK
+
+
+def _fmt(values, unit: str = "") -> str:
+    text = "[" + ", ".join(f"{float(x):.6g}" for x in values) + "]"
+    return f"{text} {unit}".rstrip()
+
+
+def describe_task(task) -> str:
+    """A few lines: the task as loadcap read it (SI units, and degrees for angles)."""
+    robot = task.robot
+    rotary = np.array([kind != "prismatic" for kind in robot.joint_kinds])
+    lines = [f"task {task.name!r}" + (f": {task.description}" if task.description else "")]
+    lines.append(robot.summary())
+    if robot.locked_joints:
+        locked = ", ".join(f"{k} = {v:g}" for k, v in robot.locked_joints.items())
+        lines.append(f"locked joints: {locked}")
+    act = task.actuators.to_dict()
+    lines.append(
+        f"actuators: {act.pop('model')}, "
+        + ", ".join(f"{key} {_fmt(values)}" for key, values in act.items())
+    )
+    for what in ("start", "goal"):
+        q = getattr(task, what)
+        unit = "deg" if rotary.all() else "deg (prismatic: m)"
+        lines.append(
+            f"{what + ':':16s}{_fmt(q, 'rad' if rotary.all() else 'rad (prismatic: m)')}"
+            f"  = {_fmt(np.where(rotary, np.degrees(q), q))} {unit}"
+        )
+        v = getattr(task, f"{what}_velocity")
+        if np.any(v != 0):
+            lines.append(f"{what + ' velocity:':16s}{_fmt(v, 'rad/s (m/s)')}")
+    lines.append(f"{'duration:':16s}{task.duration:g} s")
+    payload = task.payload.to_dict()
+    lines.append(
+        f"payload:        centre of mass {_fmt(payload['com_offset_m'], 'm')} in "
+        f"{robot.payload_frame!r}, unit inertia "
+        f"{_fmt(np.asarray(payload['unit_inertia_m2']).reshape(-1), 'm^2')}"
+    )
+    lines.append("solver settings:")
+    lines.extend(f"  {key} = {value}" for key, value in task.settings.to_dict().items())
+    return "\n".join(lines)
+
+
+def cmd_show(args) -> int:
+    from .task import load_task
+
+    print(describe_task(load_task(args.task)))
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------------------
+# the parser
+# --------------------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``loadcap`` argument parser (its errors raise instead of exiting)."""
+    from .settings import MAX_NODES, SCHEMES, TERMINALS
+
+    parser = _Parser(
+        prog="loadcap",
+        description="Largest payload a robot arm can carry over a point-to-point motion.",
+        allow_abbrev=False,
+    )
+    parser.add_argument("--version", action="version", version=f"loadcap {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    p = sub.add_parser(
+        "solve",
+        help="solve a task file, or the quick form (--robot/--urdf ...)",
+        description="Solve a task file, or (no task file) the task the quick-form options "
+        "describe. Progress on stderr, the summary on stdout.",
+        allow_abbrev=False,
+    )
+    p.add_argument("task", nargs="?", metavar="TASK.toml", help="task file")
+    g = p.add_argument_group("settings (override the task file's [solver] table)")
+    g.add_argument("--nodes", type=int, help=f"time points, 2 to {MAX_NODES}")
+    g.add_argument("--scheme", choices=SCHEMES)
+    g.add_argument("--terminal", choices=TERMINALS)
+    g.add_argument("--solver", metavar="NAME", help="LP back-end: clarabel (default), highs, ...")
+    g.add_argument("--max-iterations", type=int, metavar="N", help="largest number of LPs")
+    g.add_argument("--time-limit", type=float, metavar="S", help="wall-clock budget, s")
+    g.add_argument(
+        "--duration", type=float, metavar="S", help="motion time, s (overrides the task file's)"
+    )
+    q = p.add_argument_group("quick form (instead of a task file)")
+    src = q.add_mutually_exclusive_group()
+    src.add_argument("--robot", metavar="NAME", help="example-robot-data name (loadcap robots)")
+    src.add_argument("--urdf", metavar="FILE", help="URDF file")
+    q.add_argument("--frame", metavar="NAME", help="payload frame (default: the last frame)")
+    for side in ("start", "goal"):
+        grp = q.add_mutually_exclusive_group()
+        grp.add_argument(f"--{side}-deg", metavar="V,...", help=f"{side} angles, deg (m)")
+        grp.add_argument(f"--{side}-rad", metavar="V,...", help=f"{side} angles, rad (m)")
+    q.add_argument(
+        "--lock",
+        action="append",
+        metavar="NAME=VALUE",
+        help="lock a joint at VALUE (rad or m); repeatable",
+    )
+    q.add_argument(
+        "--stall-torque", metavar="V,...", help="linear torque-speed model: stall torque, N m"
+    )
+    q.add_argument(
+        "--no-load-speed", metavar="V,...", help="linear torque-speed model: no-load speed, rad/s"
+    )
+    o = p.add_argument_group("output")
+    o.add_argument("--out", metavar="FILE", help="write the result as JSON (also on Ctrl-C)")
+    o.add_argument("--plot", metavar="DIR", help="write figures (PNG) into DIR")
+    o.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(func=cmd_solve)
+
+    p = sub.add_parser(
+        "plot", help="figures of a result file", description="Figures of a result file."
+    )
+    p.add_argument("result", metavar="RESULT.json")
+    p.add_argument("--out", required=True, metavar="DIR", help="directory of the figures")
+    p.add_argument("--svg", action="store_true", help="SVG as well as PNG")
+    p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser("robots", help="list the example-robot-data names --robot accepts")
+    p.set_defaults(func=cmd_robots)
+
+    p = sub.add_parser(
+        "show", help="print the robot and the task of a task file", allow_abbrev=False
+    )
+    p.add_argument("task", metavar="TASK.toml")
+    p.set_defaults(func=cmd_show)
+    return parser
+
+
+def _one_line(message: str) -> str:
+    return " ".join(str(message).split())
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``loadcap`` with ``argv`` (default: ``sys.argv[1:]``); returns the exit status."""
+    try:
+        try:
+            args = build_parser().parse_args(argv)
+        except SystemExit as exc:  # --help, --version
+            return int(exc.code or 0)
+        return args.func(args)
+    except _UsageError as exc:
+        _err(f"loadcap: error: {_one_line(exc)}")
+    except LoadcapError as exc:
+        _err(f"loadcap: error: {_one_line(exc)}")
+    except OSError as exc:  # unreadable files and the like
+        where = f" {exc.filename!r}" if exc.filename else ""
+        _err(f"loadcap: error: cannot use{where}: {exc.strerror or exc}")
+    except KeyboardInterrupt:
+        _err("loadcap: interrupted")
+        return EXIT_INTERRUPTED
+    except Exception as exc:
+        if os.environ.get("LOADCAP_DEBUG"):
+            raise
+        _err(
+            f"loadcap: internal error: {type(exc).__name__}: {_one_line(exc)} (a bug; set "
+            "LOADCAP_DEBUG=1 for the traceback)"
+        )
+        return EXIT_INTERNAL
+    return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())
