@@ -195,8 +195,17 @@ def quick_task(args):
             ("no_load_speed", "--no-load-speed"),
         ):
             text = getattr(args, key)
-            if text is not None:  # the other one comes from the URDF
-                table[key] = _per_joint(parse_vector(text, option), robot, option).tolist()
+            if text is None:  # the other one comes from the URDF
+                continue
+            values = _per_joint(parse_vector(text, option), robot, option)
+            bad = np.flatnonzero(values <= 0)
+            if bad.size:
+                i = int(bad[0])
+                raise InputError(
+                    f"{option}: the value of joint {robot.joint_names[i]!r} is {values[i]:g}; "
+                    "each must be positive"
+                )
+            table[key] = values.tolist()
         actuators = actuators_from_dict(table, robot)
     return Task(
         robot=robot,
@@ -222,8 +231,9 @@ def task_of(args):
                 "not both"
             )
         if quick:
+            verb = "belongs" if len(quick) == 1 else "belong"
             raise InputError(
-                f"{', '.join(quick)} belong(s) to the quick form; with a task file ({args.task}) "
+                f"{', '.join(quick)} {verb} to the quick form; with a task file ({args.task}) "
                 "edit the file instead"
             )
         if not Path(args.task).exists() and Path(args.task).suffix.lower() != ".toml":
