@@ -547,3 +547,30 @@ def test_ctrl_c_still_writes_the_result(tmp_path):
     assert data["status"] == "interrupted"
     assert data["payload_kg"] > 0
     assert np.shape(data["q"]) == (800, 3)
+
+
+def test_ctrl_c_before_any_result_exits_130(capsys, monkeypatch):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(sys.modules["loadcap.solve"], "solve", interrupted)
+    code, _, err = run(capsys, "solve", SEED, "--nodes", 10)
+    assert code == 130
+    assert err.strip() == "loadcap: interrupted before a result existed; nothing written"
+
+
+def test_a_bug_is_one_line_and_exit_3(capsys, monkeypatch):
+    def broken(*args, **kwargs):
+        raise ZeroDivisionError("oops")
+
+    monkeypatch.setattr(sys.modules["loadcap.solve"], "solve", broken)
+    monkeypatch.delenv("LOADCAP_DEBUG", raising=False)
+    code, _, err = run(capsys, "solve", SEED, "--nodes", 10)
+    assert code == 3
+    assert err.strip().splitlines() == [
+        "loadcap: internal error: ZeroDivisionError: oops (a bug; set LOADCAP_DEBUG=1 for the "
+        "traceback)"
+    ]
+    monkeypatch.setenv("LOADCAP_DEBUG", "1")
+    with pytest.raises(ZeroDivisionError):
+        main(["solve", SEED, "--nodes", "10"])
