@@ -10,6 +10,7 @@ the trajectory and torques that do it, verified against the full nonlinear dynam
 ('converged', 86.4)
 """
 
+from ._version import __version__
 from .actuators import ActuatorModel, BoxActuators, LinearTorqueSpeed, actuators_from_dict
 from .capacity import CarriedPayload, payload_along
 from .errors import FrameNotFound, InputError, LimitError, LoadcapError, ModelError, SolverError
@@ -20,8 +21,6 @@ from .settings import SolverSettings
 from .solve import solve
 from .task import Task, load_task, make_task, task_from_dict
 from .trajectory import Trajectory, quintic
-
-from ._version import __version__
 
 __all__ = [
     "ActuatorModel",

@@ -103,7 +103,11 @@ def carried_payload(
     feasible = violation <= tolerance and range_violation <= tolerance and np.isfinite(mass)
     if violation > tolerance or not np.isfinite(m_hi):
         flat_index = np.argmax(use) if use.size else None
-        binding = None if flat_index is None else tuple(int(x) for x in np.unravel_index(flat_index, use.shape))
+        binding = (
+            None
+            if flat_index is None
+            else tuple(int(x) for x in np.unravel_index(flat_index, use.shape))
+        )
     else:
         binding = tuple(int(x) for x in np.unravel_index(np.argmin(upper), upper.shape))
     return CarriedPayload(

@@ -328,9 +328,9 @@ class PayloadILP:
                 d = lp.x
                 dm, dq, dv, da = layout.unpack_step(d)
                 scaled = max(
-                    float(np.max(np.abs(dq))) / q_scale,
-                    float(np.max(np.abs(dv))) / (q_scale / T),
-                    float(np.max(np.abs(da))) / (q_scale / T**2),
+                    float(np.max(np.abs(dq) / q_scale)),
+                    float(np.max(np.abs(dv) / (q_scale / T))),
+                    float(np.max(np.abs(da) / (q_scale / T**2))),
                 )
                 trial_traj = self.trial(traj, da)
                 lp_tau = linearised_torque(lin, dq, dv, da, dm)

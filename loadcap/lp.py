@@ -9,6 +9,9 @@ offers on request).  Back-end exceptions and warnings never leak: a failure is a
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 import time
 import warnings
 from dataclasses import dataclass
@@ -53,6 +56,29 @@ _OPTIONS = {
 }
 
 
+@contextlib.contextmanager
+def _native_stdout_silenced():
+    """Silence what native code writes on file descriptor 1 (HiGHS prints a banner when
+    its first instance is created, before any option can turn logging off)."""
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError):  # no real stdout (e.g. captured): nothing to silence
+        yield
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+_BANNER_SHOWN: set[str] = set()
+
+
 def check_solver(name: str) -> None:
     """Raise :class:`SolverError` unless ``name`` is an installed sparse back-end."""
     known = available_lp_solvers()
@@ -64,12 +90,20 @@ def solve_lp(problem: Problem, solver: str = "clarabel") -> LPOutcome:
     """Solve ``min q^T x`` s.t. ``G x <= h, A x = b, lb <= x <= ub`` with back-end ``solver``."""
     check_solver(solver)
     start = time.perf_counter()
+    quiet = _native_stdout_silenced() if solver not in _BANNER_SHOWN else contextlib.nullcontext()
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), quiet:
             warnings.simplefilter("ignore")
             solution = qpsolvers.solve_problem(problem, solver=solver, **_OPTIONS.get(solver, {}))
+        _BANNER_SHOWN.add(solver)
     except Exception as exc:  # every back-end has its own exception types
-        return LPOutcome(False, None, np.nan, f"{solver} failed: {type(exc).__name__}: {exc}", time.perf_counter() - start)
+        return LPOutcome(
+            False,
+            None,
+            np.nan,
+            f"{solver} failed: {type(exc).__name__}: {exc}",
+            time.perf_counter() - start,
+        )
     elapsed = time.perf_counter() - start
     status = str(solution.extras.get("status", "found" if solution.found else "not found"))
     x = solution.x

@@ -148,6 +148,10 @@ class PayloadResult:
             directory = path.parent if str(path.parent) else Path(".")
             fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
             try:
+                # mkstemp makes the file private; a result file is an ordinary file
+                umask = os.umask(0)
+                os.umask(umask)
+                os.chmod(tmp, 0o666 & ~umask)
                 with os.fdopen(fd, "w") as fh:
                     fh.write(text)
                     fh.flush()
@@ -243,7 +247,9 @@ class PayloadResult:
         timing = self.timing_s or {}
         if timing:
             parts = ", ".join(
-                f"{k} {timing[k]:.3f}" for k in ("linearisation", "assembly", "lp", "evaluation", "verification") if k in timing
+                f"{k} {timing[k]:.3f}"
+                for k in ("linearisation", "assembly", "lp", "evaluation", "verification")
+                if k in timing
             )
             lines.append(f"time:            {timing.get('total', math.nan):.3f} s ({parts})")
         return "\n".join(lines)

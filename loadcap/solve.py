@@ -48,25 +48,43 @@ def starting_trajectory(task: Task, initial: Trajectory | None = None) -> Trajec
     """The quintic guess, or a user trajectory resampled onto the task's nodes and scheme."""
     s = task.settings
     if initial is None:
-        return quintic(task.start, task.goal, task.duration, s.nodes, s.scheme, task.start_velocity, task.goal_velocity)
+        return quintic(
+            task.start,
+            task.goal,
+            task.duration,
+            s.nodes,
+            s.scheme,
+            task.start_velocity,
+            task.goal_velocity,
+        )
     from .errors import InputError
 
     if initial.n != task.n:
         raise InputError(f"initial trajectory has {initial.n} joints, the robot {task.n}")
     if not math.isclose(initial.duration, task.duration, rel_tol=1e-9):
-        raise InputError(f"initial trajectory lasts {initial.duration:g} s, the task {task.duration:g} s")
+        raise InputError(
+            f"initial trajectory lasts {initial.duration:g} s, the task {task.duration:g} s"
+        )
     for what, got, want in (
         ("start", initial.q[0], task.start),
         ("start velocity", initial.v[0], task.start_velocity),
     ):
         if np.max(np.abs(got - want)) > 1e-9:
-            raise InputError(f"initial trajectory's {what} {got.tolist()} is not the task's {want.tolist()}")
+            raise InputError(
+                f"initial trajectory's {what} {got.tolist()} is not the task's {want.tolist()}"
+            )
     guess = resample(initial, s.nodes, s.scheme)
     if s.terminal == "hard":
         from .trajectory import project_to_goal
 
         guess = project_to_goal(
-            guess.a, task.start, task.start_velocity, task.goal, task.goal_velocity, task.duration, s.scheme
+            guess.a,
+            task.start,
+            task.start_velocity,
+            task.goal,
+            task.goal_velocity,
+            task.duration,
+            s.scheme,
         )
     return guess
 
@@ -105,7 +123,12 @@ def solve(
     robot = task.robot
     dynamics = PinocchioDynamics(robot, task.payload)
     boundary = Boundary(
-        task.start, task.start_velocity, task.goal, task.goal_velocity, robot.limits.lower, robot.limits.upper
+        task.start,
+        task.start_velocity,
+        task.goal,
+        task.goal_velocity,
+        robot.limits.lower,
+        robot.limits.upper,
     )
     guess = starting_trajectory(task, initial)
     before = payload_along(dynamics, guess, task.actuators, tolerance=settings.violation_tolerance)
@@ -121,16 +144,23 @@ def solve(
     verification = {}
     tau_check = best.tau
     if best.carried.feasible:
-        hand, why = hand_model_for(task) if settings.cross_check else (None, "")
-        check, tau_check = verify(
-            dynamics, task.actuators, best.trajectory, best.payload_kg, tau_lp, settings, hand
-        )
-        verification = check.to_dict()
-        if why:
-            verification["cross_check_unavailable"] = why
-        if status == "converged" and not check.passed:
-            status = "unverified"
-            message = "the iteration converged but the verification failed: " + "; ".join(check.reasons)
+        try:
+            hand, why = hand_model_for(task) if settings.cross_check else (None, "")
+            check, tau_check = verify(
+                dynamics, task.actuators, best.trajectory, best.payload_kg, tau_lp, settings, hand
+            )
+        except KeyboardInterrupt:
+            # the answer is kept, unverified: a Ctrl-C must not lose the result
+            status, message = "interrupted", "interrupted during the verification; not verified"
+        else:
+            verification = check.to_dict()
+            if why:
+                verification["cross_check_unavailable"] = why
+            if status == "converged" and not check.passed:
+                status = "unverified"
+                message = "the iteration converged but the verification failed: " + "; ".join(
+                    check.reasons
+                )
     timing["verification"] = time.perf_counter() - t_verify
     timing["total"] = time.perf_counter() - clock
     if status != "converged" and not message:

@@ -122,16 +122,23 @@ class Task:
         self.start = _vector(self.start, n, "start", self.robot)
         self.goal = _vector(self.goal, n, "goal", self.robot)
         zero = np.zeros(n)
-        self.start_velocity = zero if self.start_velocity is None else _vector(
-            self.start_velocity, n, "start velocity", self.robot
+        self.start_velocity = (
+            zero
+            if self.start_velocity is None
+            else _vector(self.start_velocity, n, "start velocity", self.robot)
         )
-        self.goal_velocity = zero.copy() if self.goal_velocity is None else _vector(
-            self.goal_velocity, n, "goal velocity", self.robot
+        self.goal_velocity = (
+            zero.copy()
+            if self.goal_velocity is None
+            else _vector(self.goal_velocity, n, "goal velocity", self.robot)
         )
         self.duration = _duration(self.duration)
         self.robot.check_within_range(self.start, "start")
         self.robot.check_within_range(self.goal, "goal")
-        for what, vel in (("start velocity", self.start_velocity), ("goal velocity", self.goal_velocity)):
+        for what, vel in (
+            ("start velocity", self.start_velocity),
+            ("goal velocity", self.goal_velocity),
+        ):
             use = self.actuators.usage(np.zeros(n), vel)
             if np.any(use > 1 + 1e-12):
                 i = int(np.argmax(use))
@@ -207,7 +214,9 @@ def _duration(value) -> float:
     if not math.isfinite(value) or value <= 0:
         raise InputError(f"duration_s must be a positive finite number of seconds, got {value!r}")
     if value > MAX_DURATION_S:
-        raise InputError(f"duration_s {value:g} s is absurd for one motion (at most {MAX_DURATION_S:g} s)")
+        raise InputError(
+            f"duration_s {value:g} s is absurd for one motion (at most {MAX_DURATION_S:g} s)"
+        )
     return value
 
 
@@ -273,7 +282,9 @@ def task_from_dict(data: Mapping, base_dir: str | os.PathLike = ".", name: str =
             raise InputError(f"task file: missing table [{key}]")
     robot_t = _check_keys(data["robot"], _ROBOT_KEYS, "[robot]")
     if ("urdf" in robot_t) == ("name" in robot_t):
-        raise InputError("[robot] needs exactly one of 'urdf' (a file) or 'name' (example-robot-data)")
+        raise InputError(
+            "[robot] needs exactly one of 'urdf' (a file) or 'name' (example-robot-data)"
+        )
     if "urdf" in robot_t:
         source = Path(robot_t["urdf"])
         if not source.is_absolute():
@@ -301,13 +312,15 @@ def task_from_dict(data: Mapping, base_dir: str | os.PathLike = ".", name: str =
     start = _angles(motion, "start", robot)
     goal = _angles(motion, "goal", robot)
     if start is None or goal is None:
-        raise InputError("[motion] needs start_deg or start_rad, and goal_deg or goal_rad (angles need a unit)")
+        raise InputError(
+            "[motion] needs start_deg or start_rad, and goal_deg or goal_rad (angles need a unit)"
+        )
     if "duration_s" not in motion:
         raise InputError("[motion] needs duration_s (seconds)")
     settings_t = data.get("solver", {})
     if not isinstance(settings_t, Mapping):
         raise InputError("[solver] must be a table")
-    settings = SolverSettings().replace(**dict(settings_t))
+    settings = SolverSettings.from_dict(dict(settings_t))
     return Task(
         robot=robot,
         actuators=actuators,

@@ -213,7 +213,9 @@ def resample(trajectory: Trajectory, nodes: int, scheme: str) -> Trajectory:
     """A user-given trajectory on another grid: its accelerations interpolated, re-integrated
     and projected onto the goal it reaches (the scheme then holds exactly)."""
     t_new = np.linspace(trajectory.t[0], trajectory.t[-1], nodes)
-    a = np.stack([np.interp(t_new, trajectory.t, trajectory.a[:, i]) for i in range(trajectory.n)], axis=1)
+    a = np.stack(
+        [np.interp(t_new, trajectory.t, trajectory.a[:, i]) for i in range(trajectory.n)], axis=1
+    )
     return project_to_goal(
         a,
         trajectory.q[0],

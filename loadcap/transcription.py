@@ -172,13 +172,21 @@ class Boundary:
 
 @dataclass
 class TrustRegion:
-    """Half-widths of the step box: ``radius`` times the scale of each kind of variable."""
+    """Half-widths of the step box: ``radius`` times the scale of each kind of variable.
+
+    Scales are numbers or per-joint ``(n,)`` arrays (rad, rad/s, rad/s^2; kg).
+    """
 
     radius: float
     q_scale: float
     v_scale: float
     a_scale: float
     m_scale: float
+
+
+def _per_node(scale, nodes: int, n: int) -> np.ndarray:
+    """A scale given per joint ``(n,)`` (or one number) repeated over the nodes ``(K n,)``."""
+    return np.tile(np.broadcast_to(np.asarray(scale, dtype=float), (n,)), nodes)
 
 
 def scheme_rows(layout: Layout, h: float, scheme: str) -> sp.csr_matrix:
@@ -350,7 +358,7 @@ def build_lp(
         for sign in (1.0, -1.0):
             rows = np.concatenate([j, j])
             cols = np.concatenate([a_cols, u_cols])
-            vals = np.concatenate([np.full(j.size, sign), np.full(j.size, -trust.a_scale)])
+            vals = np.concatenate([np.full(j.size, sign), -_per_node(trust.a_scale, K, n)])
             G_parts.append(sp.csr_matrix((vals, (rows, cols)), shape=(j.size, layout.size)))
             h_parts.append(np.zeros(j.size))
         c[layout.u_start : layout.u_start + layout.block] = step_penalty
@@ -386,12 +394,13 @@ def build_lp(
     lb[0], ub[0] = (0.0, 0.0) if fixed_payload else (max(-payload_kg, -dm_max), dm_max)
     q_lo = np.tile(boundary.lower, K) - x0[sl["q"]]
     q_hi = np.tile(boundary.upper, K) - x0[sl["q"]]
-    lb[sl["q"]] = np.maximum(q_lo, -r * trust.q_scale)
-    ub[sl["q"]] = np.minimum(q_hi, r * trust.q_scale)
+    q_box, v_box, a_box = (r * _per_node(x, K, n) for x in (trust.q_scale, trust.v_scale, trust.a_scale))
+    lb[sl["q"]] = np.maximum(q_lo, -q_box)
+    ub[sl["q"]] = np.minimum(q_hi, q_box)
     # an iterate a hair outside a range (round-off) must still have a non-empty box
     ub[sl["q"]] = np.maximum(ub[sl["q"]], lb[sl["q"]])
-    lb[sl["v"]], ub[sl["v"]] = -r * trust.v_scale, r * trust.v_scale
-    lb[sl["a"]], ub[sl["a"]] = -r * trust.a_scale, r * trust.a_scale
+    lb[sl["v"]], ub[sl["v"]] = -v_box, v_box
+    lb[sl["a"]], ub[sl["a"]] = -a_box, a_box
     big = 1e6
     if layout.soft:
         lb[sl["e"]], ub[sl["e"]] = 0.0, big

@@ -194,17 +194,25 @@ def simulate(
             y = y0
             ok, message = True, "ok"
             for k in range(len(t_nodes) - 1):
-                sol = solve_ivp(rhs, (t_nodes[k], t_nodes[k + 1]), y, method="DOP853", rtol=rtol, atol=atol)
+                sol = solve_ivp(
+                    rhs, (t_nodes[k], t_nodes[k + 1]), y, method="DOP853", rtol=rtol, atol=atol
+                )
                 ok = ok and sol.success
                 y = sol.y[:, -1]
             message = "ok" if ok else "integration failed"
         else:
-            sol = solve_ivp(rhs, (t_nodes[0], t_nodes[-1]), y0, method="DOP853", rtol=rtol, atol=atol)
+            sol = solve_ivp(
+                rhs, (t_nodes[0], t_nodes[-1]), y0, method="DOP853", rtol=rtol, atol=atol
+            )
             y = sol.y[:, -1]
             ok = bool(sol.success)
             message = "ok" if ok else str(sol.message)
     except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
-        return {"success": False, "message": f"integration failed: {exc}", "time_s": time.perf_counter() - start}
+        return {
+            "success": False,
+            "message": f"integration failed: {exc}",
+            "time_s": time.perf_counter() - start,
+        }
     q_end, v_end = y[:n], y[n:]
     return {
         "terminal_position_error": float(np.max(np.abs(q_end - trajectory.q[-1]))),
@@ -248,14 +256,18 @@ def verify(
     if hand_model is not None:
         tau_rl = np.array(
             [
-                hand_model.inverse_dynamics(trajectory.q[k], trajectory.v[k], trajectory.a[k], payload_kg)
+                hand_model.inverse_dynamics(
+                    trajectory.q[k], trajectory.v[k], trajectory.a[k], payload_kg
+                )
                 for k in range(trajectory.nodes)
             ]
         )
         correction_rl = float(np.max(np.abs(tau_lp - tau_rl) / scale))
         discrepancy = float(np.max(np.abs(tau_check - tau_rl) / scale))
     node_use = float(np.max(actuators.usage(tau_check, trajectory.v)))
-    dense_use, worst, excursion, _, _ = dense_check(dynamics, actuators, trajectory, payload_kg, settings.dense_factor)
+    dense_use, worst, excursion, _, _ = dense_check(
+        dynamics, actuators, trajectory, payload_kg, settings.dense_factor
+    )
     sim = simulate(dynamics, trajectory, tau_lp, payload_kg) if settings.simulate else {}
 
     reasons = []
@@ -265,7 +277,9 @@ def verify(
             f"(tolerance {100 * settings.correction_tolerance:.3g} %)"
         )
     if correction_rl is not None and discrepancy is not None and discrepancy > 1e-6:
-        reasons.append(f"Pinocchio and the Rodrigues-Lagrange model disagree by {discrepancy:.3g} of the limit")
+        reasons.append(
+            f"Pinocchio and the Rodrigues-Lagrange model disagree by {discrepancy:.3g} of the limit"
+        )
     if node_use > 1 + settings.violation_tolerance:
         reasons.append(f"a limit is exceeded at the nodes (use {node_use:.6g})")
     if dense_use > 1 + settings.dense_tolerance:

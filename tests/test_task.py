@@ -303,11 +303,6 @@ def _same_task(a, b) -> None:
     assert a.name == b.name
 
 
-@pytest.mark.xfail(
-    raises=InputError,
-    reason="task.py: to_dict writes time_limit_s = None for no limit, and task_from_dict "
-    "reads [solver] with SolverSettings().replace, which refuses None (from_dict accepts it)",
-)
 @pytest.mark.parametrize("name", ["yang3dof", "ur5", "panda"])
 def test_to_dict_round_trip(name):
     task = load_task(ROBOTS / f"{name}.toml")

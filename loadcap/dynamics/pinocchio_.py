@@ -159,7 +159,7 @@ class PinocchioDynamics:
         for k in range(q.shape[0]):
             qk = cfg(q[k])
             tau_robot[k] = pin.rnea(model, data, qk, v[k], a[k])
-            y = pin.computeJointTorqueRegressor(model, data, qk, v[k], a[k])
+            y = pin.computeJointTorqueRegressor(model, data, qk, v[k], a[k]).reshape(n, -1)
             w[k] = y[:, self._cols] @ self._phi_unit
         return tau_robot, w
 
@@ -219,7 +219,7 @@ class PinocchioDynamics:
             tau[k] = pin.rnea(model, data, qk, v[k], a[k])
             dq[k], dv[k], m = pin.computeRNEADerivatives(model, data, qk, v[k], a[k])
             da[k] = np.triu(m) + np.triu(m, 1).T
-            y = pin.computeJointTorqueRegressor(base, base_data, qk, v[k], a[k])
+            y = pin.computeJointTorqueRegressor(base, base_data, qk, v[k], a[k]).reshape(n, -1)
             w[k] = y[:, self._cols] @ self._phi_unit
         return Linearisation(tau=tau, dtau_dq=dq, dtau_dv=dv, dtau_da=da, w=w)
 
