@@ -241,7 +241,12 @@ class PayloadILP:
         )
 
     # ------------------------------------------------------------------ loop
-    def run(self, initial: Trajectory) -> ILPOutcome:
+    def run(self, initial: Trajectory, stop_when_feasible: bool = False) -> ILPOutcome:
+        """Iterate from ``initial``.
+
+        With ``stop_when_feasible`` the loop ends (status ``converged``) at the first
+        iterate that carries zero payload: a cheap feasibility test of the motion.
+        """
         s = self.settings
         b = self.boundary
         K, n = initial.nodes, initial.n
@@ -272,6 +277,9 @@ class PayloadILP:
 
         try:
             for iteration in range(1, s.max_iterations + 1):
+                if stop_when_feasible and phase == "payload":
+                    status = "converged"
+                    break
                 if time.perf_counter() - start_clock > s.time_limit_s:
                     status = "time_limit"
                     break
@@ -421,6 +429,8 @@ class PayloadILP:
         except KeyboardInterrupt:
             status = "interrupted"
 
+        if stop_when_feasible and best.carried.feasible:
+            status = "converged"
         if not best.carried.feasible and status != "interrupted":
             status = "infeasible"
         blocking = ""

@@ -83,7 +83,7 @@ class SolverSettings:
     position_weight: float = 1e4
     velocity_weight: float = 1e3
     lp_solver: str = "clarabel"
-    max_iterations: int = 100
+    max_iterations: int = 300
     time_limit_s: float = math.inf
     initial_trust_radius: float = 0.5
     min_trust_radius: float = 1e-7
