@@ -93,7 +93,9 @@ def test_seed_task_independent_check_of_the_answer(seed_task, seed_results):
     from loadcap.dynamics.rodrigues_lagrange import RodriguesLagrangeModel
 
     result = seed_results[("trapezoid", 100)]
-    model = RodriguesLagrangeModel.from_urdf(ROOT / "robots" / "yang3dof.urdf", payload_frame="tool")
+    model = RodriguesLagrangeModel.from_urdf(
+        ROOT / "robots" / "yang3dof.urdf", payload_frame="tool"
+    )
     tau = np.array(
         [
             model.inverse_dynamics(result.q[k], result.v[k], result.a[k], result.payload_kg)
@@ -132,7 +134,14 @@ def _seed_lp(seed_task):
     guess = quintic(seed_task.start, seed_task.goal, seed_task.duration, 60)
     mass = payload_along(dyn, guess, seed_task.actuators).payload_kg
     lin = dyn.linearise(guess.q, guess.v, guess.a, mass)
-    b = Boundary(seed_task.start, np.zeros(3), seed_task.goal, np.zeros(3), robot.limits.lower, robot.limits.upper)
+    b = Boundary(
+        seed_task.start,
+        np.zeros(3),
+        seed_task.goal,
+        np.zeros(3),
+        robot.limits.lower,
+        robot.limits.upper,
+    )
     span = 0.5236
     trust = TrustRegion(1.0, span, span / 0.65, span / 0.65**2, 22.5)
     return build_lp(Layout(60, 3), guess, mass, lin, seed_task.actuators, b, trust)

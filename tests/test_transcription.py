@@ -1,0 +1,220 @@
+"""LP assembly without a solver: layout, scheme rows, linearised actuator rows against
+finite differences of the nonlinear dynamics, bounds, and one LP against scipy's linprog."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.optimize as so
+
+import loadcap
+from loadcap.dynamics.pinocchio_ import PinocchioDynamics
+from loadcap.lp import solve_lp
+from loadcap.trajectory import integrate, quintic
+from loadcap.transcription import (
+    Boundary,
+    Layout,
+    TrustRegion,
+    actuator_rows,
+    build_lp,
+    scheme_rows,
+)
+
+from conftest import ROOT
+
+K = 12
+
+
+@pytest.fixture(scope="module")
+def seed():
+    task = loadcap.load_task(ROOT / "robots" / "yang3dof.toml")
+    dyn = PinocchioDynamics(task.robot, loadcap.Payload.box([0.1, 0.2, 0.1], [0.02, 0.0, 0.05]))
+    return task, dyn
+
+
+def boundary_of(task):
+    r = task.robot
+    return Boundary(
+        task.start,
+        task.start_velocity,
+        task.goal,
+        task.goal_velocity,
+        r.limits.lower,
+        r.limits.upper,
+    )
+
+
+def trust_of(task, radius=0.5):
+    span = float(np.max(np.abs(task.goal - task.start)))
+    T = task.duration
+    return TrustRegion(radius, span, span / T, span / T**2, 10.0)
+
+
+def test_layout_pack_unpack_roundtrip():
+    layout = Layout(5, 3, soft=True, restoration=True, damped=True)
+    traj = quintic(np.zeros(3), np.ones(3), 1.0, 5)
+    x = layout.pack(traj, 7.0)
+    dm, dq, dv, da = layout.unpack_step(x)
+    assert dm == 7.0
+    np.testing.assert_array_equal(dq, traj.q)
+    np.testing.assert_array_equal(dv, traj.v)
+    np.testing.assert_array_equal(da, traj.a)
+    sl = layout.slices()
+    sizes = {k: s.stop - s.start for k, s in sl.items()}
+    assert sizes == {"m": 1, "q": 15, "v": 15, "a": 15, "e": 6, "s": 15, "u": 15}
+    assert layout.size == sum(sizes.values())
+    assert layout.q(2, 1) == 1 + 2 * 3 + 1
+
+
+@pytest.mark.parametrize("scheme", ["trapezoid", "euler"])
+def test_scheme_rows_vanish_on_scheme_trajectories(scheme):
+    rng = np.random.default_rng(1)
+    n, h = 3, 0.05
+    a = rng.normal(size=(K, n))
+    if scheme == "euler":
+        a[-1] = 0.0
+    q, v = integrate(a, rng.normal(size=n), rng.normal(size=n), h, scheme)
+    layout = Layout(K, n)
+    E = scheme_rows(layout, h, scheme)
+    traj = loadcap.Trajectory(np.arange(K) * h, q, v, a, scheme)
+    x = layout.pack(traj, 0.0)
+    assert np.abs(E @ x).max() < 1e-12
+    x_bad = x.copy()
+    x_bad[layout.a(3, 1)] += 1.0
+    assert np.abs(E @ x_bad).max() > 1e-3
+
+
+def use_of(task, dyn, q, v, a, m):
+    """Nonlinear limit use of every row, (K, r, n), written independently of the LP code."""
+    tau = dyn.inverse_dynamics(q, v, a, m)
+    c_tau, c_v, rhs = task.actuators.inequalities()
+    return (c_tau[None] * tau[:, None, :] + c_v[None] * v[:, None, :]) / rhs[None]
+
+
+@pytest.mark.parametrize("block", ["q", "v", "a", "m", "all"])
+def test_actuator_rows_match_finite_differences(seed, block):
+    task, dyn = seed
+    rng = np.random.default_rng(7)
+    traj = quintic(task.start, task.goal, task.duration, K)
+    traj.q += 0.05 * rng.normal(size=traj.q.shape)  # away from the symmetric guess
+    m0 = 23.0
+    lin = dyn.linearise(traj.q, traj.v, traj.a, m0)
+    layout = Layout(K, 3)
+    G, h, use0 = actuator_rows(layout, lin, traj.v, task.actuators)
+    np.testing.assert_allclose(1.0 - h, use0.reshape(-1), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(use0, use_of(task, dyn, traj.q, traj.v, traj.a, m0), atol=1e-12)
+
+    d = np.zeros(layout.size)
+    sl = layout.slices()
+    keys = ["q", "v", "a", "m"] if block == "all" else [block]
+    for key in keys:
+        d[sl[key]] = rng.normal(size=sl[key].stop - sl[key].start)
+    eps = 1e-6
+    dm, dq, dv, da = layout.unpack_step(d)
+
+    def use_at(s):
+        return use_of(task, dyn, traj.q + s * dq, traj.v + s * dv, traj.a + s * da, m0 + s * dm)
+
+    fd = (use_at(eps) - use_at(-eps)) / (2 * eps)
+    predicted = (G @ d).reshape(fd.shape)
+    scale = max(1.0, np.abs(fd).max())
+    np.testing.assert_allclose(predicted, fd, rtol=0, atol=1e-6 * scale)
+
+
+def test_build_lp_structure(seed):
+    task, dyn = seed
+    traj = quintic(task.start, task.goal, task.duration, K)
+    m0 = 10.0
+    lin = dyn.linearise(traj.q, traj.v, traj.a, m0)
+    layout = Layout(K, 3)
+    trust = trust_of(task, 0.5)
+    problem = build_lp(layout, traj, m0, lin, task.actuators, boundary_of(task), trust)
+    n = 3
+    assert problem.P.nnz == 0 and problem.P.shape == (layout.size, layout.size)
+    assert problem.q[0] == -1.0 and np.count_nonzero(problem.q) == 1
+    # rows: 4 torque-speed rows per joint and node; equalities: scheme + start + goal
+    assert problem.G.shape == (K * 4 * n, layout.size)
+    assert problem.A.shape == (2 * n * (K - 1) + 4 * n, layout.size)
+    # d = 0 is feasible: the guess meets the scheme, the boundary states and every limit
+    assert np.abs(problem.b).max() < 1e-9
+    assert np.all(problem.h >= -1e-12)
+    assert np.all(problem.lb <= 0) and np.all(problem.ub >= 0)
+    sl = layout.slices()
+    a_half = 0.5 * trust.a_scale
+    np.testing.assert_allclose(problem.ub[sl["a"]], a_half)
+    # the payload moves within the trust region, and never below zero
+    assert problem.lb[0] == -0.5 * max(m0, trust.m_scale)
+    small = build_lp(layout, traj, 0.1, lin, task.actuators, boundary_of(task), trust)
+    assert small.lb[0] == -0.1
+    # joint ranges enter the q bounds: joint 2 may not go below 0 rad
+    q_lb = problem.lb[sl["q"]].reshape(K, n)
+    np.testing.assert_allclose(q_lb[:, 1], np.maximum(-traj.q[:, 1], -0.5 * trust.q_scale))
+
+
+def test_soft_terminal_rows(seed):
+    task, dyn = seed
+    traj = quintic(task.start, task.goal, task.duration, K)
+    traj.q[-1] += 0.01  # not at the goal
+    lin = dyn.linearise(traj.q, traj.v, traj.a, 1.0)
+    layout = Layout(K, 3, soft=True)
+    w = (np.full(3, 100.0), np.full(3, 10.0))
+    problem = build_lp(
+        layout, traj, 1.0, lin, task.actuators, boundary_of(task), trust_of(task), weights=w
+    )
+    sl = layout.slices()
+    np.testing.assert_allclose(problem.q[sl["e"]], [100, 100, 100, 10, 10, 10])
+    # with d = 0 except e: the rows demand e >= |q_K - goal|
+    d = np.zeros(layout.size)
+    d[sl["e"]] = 0.0099
+    assert np.any(problem.G @ d > problem.h + 1e-12)
+    d[sl["e"]] = 0.0101
+    assert np.all(problem.G[-4 * 3 :] @ d <= problem.h[-4 * 3 :] + 1e-12)
+
+
+def test_lp_matches_scipy_linprog(seed):
+    task, dyn = seed
+    traj = quintic(task.start, task.goal, task.duration, K)
+    lin = dyn.linearise(traj.q, traj.v, traj.a, 30.0)
+    layout = Layout(K, 3)
+    problem = build_lp(
+        layout, traj, 30.0, lin, task.actuators, boundary_of(task), trust_of(task, 1.0)
+    )
+    ours = solve_lp(problem, "clarabel")
+    ref = so.linprog(
+        problem.q,
+        A_ub=problem.G.toarray(),
+        b_ub=problem.h,
+        A_eq=problem.A.toarray(),
+        b_eq=problem.b,
+        bounds=list(zip(problem.lb, problem.ub)),
+        method="highs",
+    )
+    assert ours.found and ref.status == 0
+    assert ours.objective == pytest.approx(ref.fun, rel=1e-6)
+
+
+def test_restoration_lp_has_elastic_slacks(seed):
+    task, dyn = seed
+    traj = quintic(task.start, task.goal, 0.2, K)  # too fast: limits violated
+    lin = dyn.linearise(traj.q, traj.v, traj.a, 0.0)
+    layout = Layout(K, 3, restoration=True)
+    problem = build_lp(
+        layout,
+        traj,
+        0.0,
+        lin,
+        task.actuators,
+        boundary_of(task),
+        trust_of(task),
+        fixed_payload=True,
+    )
+    sl = layout.slices()
+    assert problem.lb[0] == problem.ub[0] == 0.0
+    np.testing.assert_allclose(problem.q[sl["s"]], 1.0 / (K * 3))
+    # d = 0 with slacks equal to the excess use is feasible
+    _, _, use = actuator_rows(Layout(K, 3), lin, traj.v, task.actuators)
+    excess = np.maximum(use.max(axis=1) - 1.0, 0.0)  # (K, n)
+    assert excess.max() > 0.5
+    d = np.zeros(layout.size)
+    d[sl["s"]] = excess.reshape(-1)
+    assert np.all(problem.G @ d <= problem.h + 1e-9)
