@@ -43,8 +43,8 @@ def _positive_vector(values, n: int | None, what: str) -> np.ndarray:
     bad = [i for i, x in enumerate(arr) if not (np.isfinite(x) and 0 < x < 1e9)]
     if bad:
         raise InputError(
-            f"{what}: entry {bad[0]} (joint {bad[0] + 1}) is {float(arr[bad[0]])!r}; each must be a "
-            "positive finite number"
+            f"{what}: entry {bad[0]} (joint {bad[0] + 1}) is {float(arr[bad[0]])!r}; "
+            "each must be a positive finite number"
         )
     return arr
 

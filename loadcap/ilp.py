@@ -289,7 +289,9 @@ class PayloadILP:
                 lin = self.dynamics.linearise(traj.q, traj.v, traj.a, m0)
                 t1 = time.perf_counter()
                 damping = damping_factor * max(1.0, m0) / (K * n) if phase == "payload" else 0.0
-                layout = Layout(K, n, soft=self.soft, restoration=phase == "restore", damped=damping > 0)
+                layout = Layout(
+                    K, n, soft=self.soft, restoration=phase == "restore", damped=damping > 0
+                )
                 trust = TrustRegion(radius, q_scale, q_scale / T, q_scale / T**2, m_scale)
                 problem = build_lp(
                     layout,
@@ -348,7 +350,8 @@ class PayloadILP:
                     predicted = dm
                     if self.soft:
                         e1 = d[layout.slices()["e"]]
-                        predicted -= self.terminal_cost(e1) - self.terminal_cost(current.terminal_error)
+                        e0 = current.terminal_error
+                        predicted -= self.terminal_cost(e1) - self.terminal_cost(e0)
                     candidate = self.evaluate(trial_traj, lp_tau, m0 + dm)
                     actual = self.merit(candidate) - merit0
                     violation = candidate.carried.violation
@@ -415,7 +418,9 @@ class PayloadILP:
                 if phase == "payload" and damping_factor > 0 and stationary:
                     # the damped LP stalls before the undamped one: relax the damping, and
                     # declare convergence only on the undamped LP
-                    damping_factor = 0.0 if damping_factor < 1e-3 * s.step_damping else 0.1 * damping_factor
+                    damping_factor *= 0.1
+                    if damping_factor < 1e-3 * s.step_damping:
+                        damping_factor = 0.0
                     continue
                 if phase == "payload" and (stationary or (accepted and scaled <= s.step_tolerance)):
                     if current.carried.feasible:
@@ -454,7 +459,8 @@ class PayloadILP:
         names = self.actuators.row_names()
         joint = self.dynamics.robot.joint_names[i]
         return (
-            f"joint {joint!r} {names[r]} limit used at {use[k, r, i]:.3g}x at t = {trajectory.t[k]:.4g} s "
+            f"joint {joint!r} {names[r]} limit used at {use[k, r, i]:.3g}x "
+            f"at t = {trajectory.t[k]:.4g} s "
             f"even with zero payload"
         )
 

@@ -200,7 +200,8 @@ def _vector(values, n: int, what: str, robot: Robot) -> np.ndarray:
         raise InputError(f"{what}: {values!r} is not a vector of numbers") from None
     if arr.size != n:
         raise InputError(
-            f"{what}: expected {n} values, one per joint ({', '.join(robot.joint_names)}), got {arr.size}"
+            f"{what}: expected {n} values, one per joint "
+            f"({', '.join(robot.joint_names)}), got {arr.size}"
         )
     if not np.all(np.isfinite(arr)):
         raise InputError(f"{what}: values must be finite, got {arr.tolist()}")

@@ -81,7 +81,7 @@ class Trajectory:
         K, h = self.nodes, self.step
         s = np.arange(factor) / factor * h  # offsets within an interval, (F,)
         q0, v0, a0 = self.q[:-1, None, :], self.v[:-1, None, :], self.a[:-1, None, :]
-        q1, v1, a1 = self.q[1:, None, :], self.v[1:, None, :], self.a[1:, None, :]
+        v1, a1 = self.v[1:, None, :], self.a[1:, None, :]
         ss = s[None, :, None]
         if self.scheme == "trapezoid":
             a = a0 + (a1 - a0) * ss / h

@@ -23,7 +23,8 @@ The LP
 subject to, for every node k, joint i and actuator row r (rows normalised by their
 right-hand side, so "1" is the limit)::
 
-    (c_tau/rhs) (tau^0_ki + D_ki . (dq_k, dv_k, da_k) + w_ki dm) + (c_v/rhs) (v^0_ki + dv_ki) <= 1 [+ s_ki]
+    (c_tau/rhs) (tau^0_ki + D_ki . (dq_k, dv_k, da_k) + w_ki dm)
+        + (c_v/rhs) (v^0_ki + dv_ki)  <=  1  [+ s_ki when restoring]
 
 the scheme (linear, so exact) for k = 0..K-2::
 
@@ -247,7 +248,6 @@ def actuator_rows(
     # row index of (k, r, i)
     row = np.arange(K * R * n).reshape(K, R, n)
     kk = np.arange(K)[:, None, None, None]
-    ii = np.arange(n)[None, None, :, None]
     jj = np.arange(n)[None, None, None, :]
     row4 = np.broadcast_to(row[..., None], (K, R, n, n))
     coef = ct[None, :, :, None]  # (1, R, n, 1)
@@ -394,7 +394,8 @@ def build_lp(
     lb[0], ub[0] = (0.0, 0.0) if fixed_payload else (max(-payload_kg, -dm_max), dm_max)
     q_lo = np.tile(boundary.lower, K) - x0[sl["q"]]
     q_hi = np.tile(boundary.upper, K) - x0[sl["q"]]
-    q_box, v_box, a_box = (r * _per_node(x, K, n) for x in (trust.q_scale, trust.v_scale, trust.a_scale))
+    scales = (trust.q_scale, trust.v_scale, trust.a_scale)
+    q_box, v_box, a_box = (r * _per_node(x, K, n) for x in scales)
     lb[sl["q"]] = np.maximum(q_lo, -q_box)
     ub[sl["q"]] = np.minimum(q_hi, q_box)
     # an iterate a hair outside a range (round-off) must still have a non-empty box

@@ -94,29 +94,6 @@ class Verification:
     def from_dict(cls, data: dict) -> Verification:
         return cls(**data)
 
-    def summary(self) -> str:
-        tol = self.tolerances
-        lines = [
-            f"  correction torques (Pinocchio RNEA vs LP): {100 * self.correction_max:.3g} % of the limit"
-            f" (tolerance {100 * tol.get('correction', math.nan):.3g} %)",
-        ]
-        if self.correction_rl_max is not None:
-            lines.append(
-                f"  correction torques (Rodrigues-Lagrange vs LP): {100 * self.correction_rl_max:.3g} %;"
-                f" models differ by {self.model_discrepancy:.2g} of the limit"
-            )
-        lines.append(
-            f"  limit use: {self.node_use_max:.6f} at the nodes, {self.dense_use_max:.4f} on a "
-            f"{self.dense_factor}x denser grid (tolerance {1 + tol.get('dense', math.nan):.4f})"
-        )
-        sim = self.simulation
-        if sim:
-            lines.append(
-                f"  forward simulation: terminal error {sim.get('terminal_position_error', math.nan):.3g} rad, "
-                f"{sim.get('terminal_velocity_error', math.nan):.3g} rad/s ({sim.get('message', '')})"
-            )
-        return "\n".join(lines)
-
 
 def _clean(obj):
     if isinstance(obj, float):
@@ -273,7 +250,8 @@ def verify(
     reasons = []
     if correction > settings.correction_tolerance:
         reasons.append(
-            f"LP torques differ from the nonlinear dynamics by {100 * correction:.3g} % of the limit "
+            f"LP torques differ from the nonlinear dynamics by {100 * correction:.3g} % "
+            "of the limit "
             f"(tolerance {100 * settings.correction_tolerance:.3g} %)"
         )
     if correction_rl is not None and discrepancy is not None and discrepancy > 1e-6:

@@ -5,13 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.optimize as so
+from conftest import ROOT
 
 import loadcap
 from loadcap.capacity import carried_payload, payload_along, row_coefficients
 from loadcap.dynamics.pinocchio_ import PinocchioDynamics
 from loadcap.trajectory import quintic
-
-from conftest import ROOT
 
 
 @pytest.fixture(scope="module")

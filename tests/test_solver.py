@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import ROOT, URDF_DIR
 
 import loadcap
 from loadcap.capacity import payload_along
@@ -17,8 +18,6 @@ from loadcap.dynamics.pinocchio_ import PinocchioDynamics
 from loadcap.lp import solve_lp
 from loadcap.trajectory import Trajectory, quintic
 from loadcap.transcription import Boundary, Layout, TrustRegion, build_lp
-
-from conftest import ROOT, URDF_DIR
 
 SEED_TASK = ROOT / "robots" / "yang3dof.toml"
 
@@ -194,5 +193,5 @@ def test_iteration_limit_reports_best_iterate(seed_task):
 def test_history_is_monotone_in_accepted_payload(seed_results):
     history = seed_results[("trapezoid", 100)].history
     accepted = [h["payload_kg"] for h in history if h["accepted"]]
-    assert all(b >= a - 1e-6 * a for a, b in zip(accepted, accepted[1:]))
+    assert all(b >= a - 1e-6 * a for a, b in zip(accepted, accepted[1:], strict=False))
     assert math.isfinite(accepted[-1])

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.optimize as so
+from conftest import ROOT
 
 import loadcap
 from loadcap.dynamics.pinocchio_ import PinocchioDynamics
@@ -19,8 +20,6 @@ from loadcap.transcription import (
     build_lp,
     scheme_rows,
 )
-
-from conftest import ROOT
 
 K = 12
 
@@ -186,7 +185,7 @@ def test_lp_matches_scipy_linprog(seed):
         b_ub=problem.h,
         A_eq=problem.A.toarray(),
         b_eq=problem.b,
-        bounds=list(zip(problem.lb, problem.ub)),
+        bounds=list(zip(problem.lb, problem.ub, strict=True)),
         method="highs",
     )
     assert ours.found and ref.status == 0
