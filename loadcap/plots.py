@@ -20,17 +20,20 @@
     A limit far outside the motion is not drawn to scale but named in the panel.
 ``path3d``
     The path of the payload frame in 3-D, before and after, with the arm drawn at the start
-    and goal configurations (fig. 12).  Needs the robot model: the ``robot`` argument, or
-    one rebuilt from ``result.task["robot"]``; when neither works the figure is skipped with
-    a warning.
+    and goal configurations, and the path seen from above and from the side, to scale
+    (fig. 12).  Needs the robot model: the ``robot`` argument, or one rebuilt from
+    ``result.task["robot"]``; when neither works the figure is skipped with a warning.
 ``payload_history``
-    The payload of each LP's trial against the iteration, accepted and rejected steps marked,
-    the best accepted payload, the before-optimisation payload as a line, the trust radius
-    and step below, and the status and verification outcome beside it (fig. 13).
+    The payload against the ILP iteration: the current iterate's payload after each LP,
+    accepted steps marked, rejected ones at their trial payload, what each LP predicted, the
+    before-optimisation payload as a line; below, the trust radius, the step taken and (in
+    the restoration phase) the limit violation; beside, the status and the verification
+    outcome: correction torques, limit use at the nodes and on the dense grid, forward
+    simulation (fig. 13).
 ``torque_iterations``
-    One joint's torque at up to five accepted iterates spread over the run, over the limit
-    envelope of the final motion (fig. 6).  Default joint: the one whose limits are most used
-    on average along the final motion.
+    One joint's torque at up to five accepted iterates spread over the run (iteration 0 is
+    the starting trajectory), over the limit envelope of the final motion (fig. 6).  Default
+    joint: the one whose torque limits are most used on average along the final motion.
 
 Units: SI (s, N m, rad/s in the torque-speed plane), except angles and rates against time
 in degrees; prismatic joints in m, m/s and N.  Without the robot model every joint is taken
@@ -148,6 +151,12 @@ class _Context:
     final: _Motion
     initial: _Motion | None
 
+    @property
+    def after_label(self) -> str:
+        if self.result.status == "infeasible":
+            return "returned trajectory (no feasible motion found)"
+        return "after optimisation"
+
     def torque_unit(self, i: int) -> str:
         return "N" if self.prismatic[i] else "N m"
 
@@ -208,16 +217,18 @@ def _context(result, robot) -> _Context:
     prismatic = np.zeros(n, dtype=bool)
     if robot is not None:
         prismatic = np.array([k == "prismatic" for k in robot.joint_kinds])
-    actuators = None
+    initial = result.initial or {}
     try:
         actuators = actuators_from_dict(task["actuators"])
         if actuators.n != n:
-            actuators = None
-    except (KeyError, TypeError, LoadcapError):
+            raise InputError(f"the actuators describe {actuators.n} joints, the result {n}")
+    except (KeyError, TypeError, LoadcapError) as exc:
+        actuators = None
         warnings.warn(
-            "the result's task has no usable actuator model: no limits drawn", stacklevel=3
+            f"the result's task has no usable actuator model ({exc}): no limits drawn",
+            stacklevel=3,
         )
-    scheme = (task.get("solver") or {}).get("scheme") or result.initial.get("scheme", "")
+    scheme = (task.get("solver") or {}).get("scheme") or initial.get("scheme", "")
     final = _motion(
         {"t": result.t, "q": result.q, "v": result.v, "a": result.a},
         result.tau_check,
@@ -226,12 +237,7 @@ def _context(result, robot) -> _Context:
     )
     if final is None:
         raise InputError("result: the final trajectory (t, q, v, a) is missing or malformed")
-    initial = _motion(
-        result.initial or {},
-        (result.initial or {}).get("tau"),
-        scheme,
-        result.payload_before_kg,
-    )
+    initial = _motion(initial, initial.get("tau"), scheme, result.payload_before_kg)
     return _Context(result, n, names, prismatic, actuators, robot, problem, scheme, final, initial)
 
 
@@ -246,6 +252,17 @@ def _placeholder(fig, title: str, text: str) -> None:
     fig.suptitle(title)
 
 
+def _legend_entries(axes) -> tuple[list, list]:
+    """Handles and labels of all ``axes``, each label once (first occurrence)."""
+    handles, labels = [], []
+    for ax in np.ravel(axes):
+        for h, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            if label not in labels:
+                handles.append(h)
+                labels.append(label)
+    return handles, labels
+
+
 def _angle_scale(ctx: _Context, i: int) -> tuple[float, str, str]:
     """Factor to display joint ``i``'s position, its unit and its rate's unit."""
     if ctx.prismatic[i]:
@@ -258,6 +275,25 @@ def _angle_scale(ctx: _Context, i: int) -> tuple[float, str, str]:
 # --------------------------------------------------------------------------------------
 
 
+def _draw_envelope(ax, t, lower, upper, label: str) -> None:
+    """Shade the allowed torques ``lower .. upper`` (NaN: none) against time ``t``."""
+    ax.fill_between(t, lower, upper, label=label, **_LIMIT_FILL)
+    ax.plot(t, upper, label="limit along the motion", **_LIMIT_EDGE)
+    ax.plot(t, lower, **_LIMIT_EDGE)
+    # beyond the speed limit no torque is allowed at all: shade each such run of samples
+    # out to its neighbours, which the band above leaves blank
+    empty = np.concatenate([[False], ~np.isfinite(lower), [False]])
+    starts = np.flatnonzero(~empty[:-1] & empty[1:])
+    ends = np.flatnonzero(empty[:-1] & ~empty[1:]) - 1
+    for rank, (a, b) in enumerate(zip(starts, ends, strict=True)):
+        ax.axvspan(
+            t[max(a - 1, 0)],
+            t[min(b + 1, t.size - 1)],
+            label="speed beyond the actuator's limit" if rank == 0 else None,
+            **_FORBIDDEN,
+        )
+
+
 def _fig_torques(ctx: _Context, Figure):
     r, fin = ctx.result, ctx.final
     fig = _new_figure(Figure, 9.5, 1.3 + 2.3 * ctx.n)
@@ -268,10 +304,7 @@ def _fig_torques(ctx: _Context, Figure):
     step = "steps-post" if ctx.scheme == "euler" else "default"
     for i, ax in enumerate(axes):
         if env is not None:
-            lo, hi = env[0][:, i], env[1][:, i]
-            ax.fill_between(fin.dense_t, lo, hi, label="allowed by the actuator", **_LIMIT_FILL)
-            ax.plot(fin.dense_t, hi, label="limit along the motion", **_LIMIT_EDGE)
-            ax.plot(fin.dense_t, lo, **_LIMIT_EDGE)
+            _draw_envelope(ax, fin.dense_t, env[0][:, i], env[1][:, i], "allowed by the actuator")
         if tau_ok:
             ax.plot(fin.t, tau[:, i], color=_AFTER, lw=1.8, drawstyle=step, label="LP torque")
         if fin.tau is not None:
@@ -290,7 +323,7 @@ def _fig_torques(ctx: _Context, Figure):
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time (s)")
     axes[-1].set_xlim(fin.t[0], fin.t[-1])
-    handles, labels = axes[0].get_legend_handles_labels()
+    handles, labels = _legend_entries(axes)
     fig.legend(handles, labels, loc="outside lower center", ncols=min(4, len(labels)), fontsize=8)
     corr = (r.verification or {}).get("correction_max")
     extra = (
@@ -360,7 +393,7 @@ def _fig_torque_speed(ctx: _Context, Figure):
                 lw=1.6,
                 marker=".",
                 ms=5,
-                label=f"after optimisation ({_kg(fin.payload_kg)})",
+                label=f"{ctx.after_label} ({_kg(fin.payload_kg)})",
             )
             ax.plot(fin.v[0, i], fin.tau[0, i], "k^", ms=7, label="start (after)")
             ax.plot(fin.v[-1, i], fin.tau[-1, i], "ks", ms=6, mfc="none", label="end (after)")
@@ -373,7 +406,7 @@ def _fig_torque_speed(ctx: _Context, Figure):
         ax.grid(alpha=0.3)
     for ax in axes[ctx.n :]:
         ax.set_axis_off()
-    handles, labels = axes[0].get_legend_handles_labels()
+    handles, labels = _legend_entries(axes)
     fig.legend(handles, labels, loc="outside lower center", ncols=min(3, len(labels)), fontsize=8)
     fig.suptitle(f"Torque-speed plane\n{ctx.headline()}", fontsize=11)
     return fig
@@ -388,7 +421,7 @@ def _limited_view(ax, values, lower, upper, minimum_span, unit):
     """Y limits: the data, and each finite limit near enough to matter (shaded beyond).
 
     A limit farther than the data's own span from the data is not drawn to scale (it would
-    squash the curves) but named in the corner.
+    squash the curves) but named above the panel.
     """
     data = np.concatenate([np.asarray(x, dtype=float).reshape(-1) for x in values])
     data = data[np.isfinite(data)]
@@ -420,9 +453,9 @@ def _limited_view(ax, values, lower, upper, minimum_span, unit):
         ax.axhline(upper, color="tab:red", lw=0.9)
     if far:
         ax.text(
-            0.99,
-            0.03,
-            "limit off scale: " + ", ".join(far),
+            1.0,
+            1.01,
+            "off scale: limit " + ", ".join(far),
             transform=ax.transAxes,
             ha="right",
             va="bottom",
@@ -433,6 +466,8 @@ def _limited_view(ax, values, lower, upper, minimum_span, unit):
 
 
 def _fig_joints(ctx: _Context, Figure):
+    from matplotlib.patches import Patch
+
     ini, fin = ctx.initial, ctx.final
     fig = _new_figure(Figure, 11.0, 1.3 + 2.2 * ctx.n)
     axes = fig.subplots(ctx.n, 2, sharex=True, squeeze=False)
@@ -450,7 +485,7 @@ def _fig_joints(ctx: _Context, Figure):
                 ax.plot(ini.dense_t, y, label="before (starting trajectory)", **_BEFORE)
                 shown.append(y)
             y = getattr(fin, dense_attr)[:, i] * scale
-            ax.plot(fin.dense_t, y, color=_AFTER, lw=1.8, label="after optimisation")
+            ax.plot(fin.dense_t, y, color=_AFTER, lw=1.8, label=ctx.after_label)
             ax.plot(fin.t, getattr(fin, attr)[:, i] * scale, ".", color=_AFTER, ms=3)
             shown.append(y)
             if col == 0:
@@ -470,11 +505,7 @@ def _fig_joints(ctx: _Context, Figure):
     for col in range(2):
         axes[-1, col].set_xlabel("time (s)")
         axes[-1, col].set_xlim(fin.t[0], fin.t[-1])
-    axes[0, 0].set_title("joint angles")
-    axes[0, 1].set_title("joint rates")
-    from matplotlib.patches import Patch
-
-    handles, labels = axes[0, 0].get_legend_handles_labels()
+    handles, labels = _legend_entries(axes[0, 0])
     handles.append(Patch(**_FORBIDDEN))
     what = "joint range" if limits is not None else "no joint ranges (robot model unavailable)"
     speed_what = {"linear": "no-load speed", "box": "velocity limit"}.get(
@@ -523,7 +554,7 @@ def _fig_path3d(ctx: _Context, Figure):
     paths = []
     for motion, label, style in (
         (ini, "before (starting trajectory)", _BEFORE),
-        (fin, "after optimisation", dict(color=_AFTER, lw=2.0)),
+        (fin, ctx.after_label, dict(color=_AFTER, lw=2.0)),
     ):
         if motion is None:
             continue
@@ -560,12 +591,19 @@ def _fig_path3d(ctx: _Context, Figure):
     ax.set_zlabel("z (m)")
     ax.set_title("3-D view, with the arm at the start and goal", fontsize=10)
     ax.legend(loc="upper left", fontsize=8)
-    for axis, title, (xl, yl) in (
-        (top, "path seen from above (x-y)", ("x (m)", "y (m)")),
-        (side, "path seen from the side (x-z)", ("x (m)", "z (m)")),
+    near = np.vstack(paths + [ends])
+    for axis, cols, title, (xl, yl) in (
+        (top, [0, 1], "path seen from above (x-y)", ("x (m)", "y (m)")),
+        (side, [0, 2], "path seen from the side (x-z)", ("x (m)", "z (m)")),
     ):
+        # to scale, but a flat path still gets a panel a quarter as tall as it is wide
+        pts = near[:, cols]
+        centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+        span = np.ptp(pts, axis=0)
+        span = np.maximum(span, max(0.25 * float(span.max()), 1e-3)) * 1.16
+        axis.set_xlim(centre[0] - span[0] / 2, centre[0] + span[0] / 2)
+        axis.set_ylim(centre[1] - span[1] / 2, centre[1] + span[1] / 2)
         axis.set_aspect("equal", adjustable="box")
-        axis.margins(0.08)
         axis.set_xlabel(xl)
         axis.set_ylabel(yl)
         axis.set_title(title, fontsize=10)
@@ -587,7 +625,8 @@ def _verification_text(ctx: _Context) -> str:
     r = ctx.result
     v = r.verification or {}
     lines = [f"status: {r.status}"]
-    if r.message:
+    reasons = v.get("reasons") or []
+    if r.message and not any(reason in r.message for reason in reasons):
         lines += textwrap.wrap(r.message, 44, initial_indent="  ", subsequent_indent="  ")
     lines += [
         f"payload: {_kg(r.payload_kg)}",
@@ -628,13 +667,108 @@ def _verification_text(ctx: _Context) -> str:
             f"  forward simulation, terminal error:\n    {sim['terminal_position_error']:.3g} rad, "
             f"{sim['terminal_velocity_error']:.3g} rad/s"
         )
-    for reason in v.get("reasons") or []:
+    for reason in reasons:
         lines += textwrap.wrap("FAILED: " + reason, 44, subsequent_indent="  ")
     return "\n".join(lines)
 
 
 def _num(x) -> float:
     return math.nan if x is None else float(x)
+
+
+def _history_panels(ctx: _Context, hist: list, ax, ax_tr) -> None:
+    """Markers per LP on ``ax`` (payload) and the trust region on ``ax_tr``."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    solver = (ctx.result.task or {}).get("solver") or {}
+    it = np.array([h.get("iteration", k + 1) for k, h in enumerate(hist)], dtype=float)
+    kept = np.array([_num(h.get("payload_kg")) for h in hist])
+    accepted = np.array([bool(h.get("accepted")) for h in hist], dtype=bool)
+    restore = np.array([h.get("phase") == "restore" for h in hist], dtype=bool)
+    predicted = np.array([_num(h.get("predicted")) for h in hist])
+    actual = np.array([_num(h.get("actual")) for h in hist])
+    # the payload of the iterate each LP started from; with a hard terminal the merit of
+    # the payload phase is the payload, so the trial's payload is that plus the actual gain
+    start = np.concatenate([[_num(ctx.result.payload_before_kg)], kept[:-1]])
+    merit_is_payload = ~restore & (solver.get("terminal", "hard") == "hard")
+    trial = np.where(merit_is_payload, start + actual, np.nan)
+    model = np.where(merit_is_payload, start + predicted, np.nan)
+    ax.plot(it[accepted], kept[accepted], "o", color="tab:green", ms=6, label="accepted step")
+    shown = ~accepted & np.isfinite(trial)
+    if shown.any():
+        ax.plot(
+            it[shown],
+            trial[shown],
+            "x",
+            color="tab:red",
+            ms=8,
+            mew=2,
+            label="rejected step (its trial payload)",
+        )
+    failed = ~accepted & ~np.isfinite(actual)
+    if failed.any():
+        ax.plot(
+            it[failed],
+            kept[failed],
+            "X",
+            color="k",
+            ms=7,
+            mfc="none",
+            label="LP failed (no step)",
+        )
+    if np.isfinite(model).any():
+        ax.plot(
+            it,
+            model,
+            "_",
+            color="0.2",
+            ms=11,
+            mew=1.5,
+            label="payload the LP predicted",
+        )
+    for axis in (ax, ax_tr):
+        for rank, j in enumerate(np.flatnonzero(restore)):
+            axis.axvspan(
+                it[j] - 0.5,
+                it[j] + 0.5,
+                color="tab:orange",
+                alpha=0.12,
+                lw=0,
+                label="restoration phase (seeking a motion feasible at zero payload)"
+                if rank == 0 and axis is ax
+                else None,
+            )
+    # a record holds the radius after its LP's update, but a failed LP's record holds the
+    # radius that LP used (and the next one is then unknown here)
+    recorded = np.array([_num(h.get("trust_radius")) for h in hist])
+    radius = np.concatenate([[_num(solver.get("initial_trust_radius"))], recorded[:-1]])
+    radius[failed] = recorded[failed]
+    radius[1:][failed[:-1] & ~failed[1:]] = np.nan
+    step = np.array([_num(h.get("step")) for h in hist])
+    violation = np.array([_num(h.get("violation")) for h in hist])
+    ok = np.isfinite(radius) & (radius > 0)
+    ax_tr.step(it[ok], radius[ok], where="mid", color="0.3", lw=1.2, label="trust radius of the LP")
+    ok = np.isfinite(step) & (step > 0)
+    ax_tr.plot(it[ok], step[ok], "d", color="tab:blue", ms=4, label="step taken (scaled)")
+    ok = np.isfinite(violation) & (violation > 0)
+    if ok.any():
+        ax_tr.plot(
+            it[ok],
+            violation[ok],
+            "v",
+            color="tab:orange",
+            ms=5,
+            label="limit violation of the trial (excess use; restoration: mean at m = 0)",
+        )
+    ax_tr.set_yscale("log")
+    low, high = ax_tr.get_ylim()
+    if high < 100 * low:  # within two decades: label 1, 2, 4 of each
+        ax_tr.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 4.0)))
+    else:
+        ax_tr.yaxis.set_major_locator(LogLocator(numticks=8))
+    ax_tr.yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:g}"))
+    ax_tr.yaxis.set_minor_formatter(NullFormatter())
+    ax_tr.legend(fontsize=7, loc="best")
 
 
 def _fig_payload_history(ctx: _Context, Figure):
@@ -657,65 +791,35 @@ def _fig_payload_history(ctx: _Context, Figure):
         bbox=dict(boxstyle="round", facecolor="0.96", edgecolor="0.7"),
     )
     hist = r.history or []
-    it = np.array([h.get("iteration", k + 1) for k, h in enumerate(hist)], dtype=float)
-    mass = np.array([_num(h.get("payload_kg")) for h in hist])
-    accepted = np.array([bool(h.get("accepted")) for h in hist], dtype=bool)
-    restore = np.array([h.get("phase") == "restore" for h in hist], dtype=bool)
-    if r.payload_before_kg is not None and math.isfinite(r.payload_before_kg):
-        ax.axhline(
-            r.payload_before_kg,
-            label=f"before optimisation: {_kg(r.payload_before_kg)}",
-            **_BEFORE,
-        )
+    before = r.payload_before_kg
+    if before is not None and math.isfinite(before):
+        ax.axhline(before, label=f"before optimisation: {_kg(before)}", **_BEFORE)
     if r.iterates:
         k = [d["iteration"] for d in r.iterates]
         m = [_num(d.get("payload_kg")) for d in r.iterates]
-        ax.step(k, m, where="post", color=_AFTER, lw=1.5, label="best accepted payload")
-    if hist:
-        ax.plot(it[accepted], mass[accepted], "o", color="tab:green", ms=6, label="accepted step")
-        ax.plot(
-            it[~accepted],
-            mass[~accepted],
-            "x",
-            color="tab:red",
-            ms=8,
-            mew=2,
-            label="rejected step (trial payload)",
+        k, m = k + [max(k[-1], len(hist))], m + [m[-1]]
+        ax.step(k, m, where="post", color=_AFTER, lw=1.5, label="payload of the current iterate")
+        ax.annotate(
+            _kg(m[-1]),
+            (k[-1], m[-1]),
+            xytext=(0, 6),
+            textcoords="offset points",
+            ha="right",
+            va="bottom",
+            fontsize=9,
+            color=_AFTER,
         )
-        for axis in (ax, ax_tr):
-            for rank, j in enumerate(np.flatnonzero(restore)):
-                label = "restoration phase (seeking a motion feasible at zero payload)"
-                axis.axvspan(
-                    it[j] - 0.5,
-                    it[j] + 0.5,
-                    color="tab:orange",
-                    alpha=0.12,
-                    lw=0,
-                    label=label if rank == 0 and axis is ax else None,
-                )
-        radius = np.array([_num(h.get("trust_radius")) for h in hist])
-        step = np.array([_num(h.get("step")) for h in hist])
-        violation = np.array([_num(h.get("violation")) for h in hist])
-        ax_tr.step(it, radius, where="mid", color="0.3", lw=1.2, label="trust radius")
-        ok = np.isfinite(step) & (step > 0)
-        ax_tr.plot(it[ok], step[ok], "d", color="tab:blue", ms=4, label="step length")
-        ok = np.isfinite(violation) & (violation > 0)
-        if ok.any():
-            ax_tr.plot(
-                it[ok],
-                violation[ok],
-                "v",
-                color="tab:orange",
-                ms=5,
-                label="limit violation (mean excess use)",
-            )
-        ax_tr.set_yscale("log")
-        ax_tr.legend(fontsize=7, loc="lower left")
+    if hist:
+        _history_panels(ctx, hist, ax, ax_tr)
     else:
         ax.text(0.5, 0.5, "no LP was solved", transform=ax.transAxes, ha="center", fontsize=12)
+    ax.margins(y=0.1)
+    low, high = ax.get_ylim()
+    if high - low < 1.0:  # e.g. a restoration that never reached a payload
+        ax.set_ylim(min(low, -0.05), max(high, 1.0))
     ax.set_ylabel("payload (kg)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=8, loc="best")
     ax.tick_params(labelbottom=False)
     ax_tr.set_xlabel("ILP iteration (LP number)")
     ax_tr.set_ylabel("scaled (dimensionless)")
@@ -742,8 +846,11 @@ def _select_joint(ctx: _Context, joint) -> int:
     fin = ctx.final
     if ctx.actuators is None or fin.tau is None:
         return ctx.n - 1
-    use = ctx.actuators.usage(fin.tau, fin.v)  # (K, n)
-    return int(np.argmax(np.nanmean(use, axis=0)))
+    # use of the rows that bound the torque (not the box model's pure speed rows)
+    c_tau, c_v, rhs = ctx.actuators.inequalities()
+    rows = (c_tau * fin.tau[:, None, :] + c_v * fin.v[:, None, :]) / rhs  # (K, r, n)
+    rows = np.where(c_tau != 0, rows, -np.inf)
+    return int(np.argmax(rows.max(axis=1).mean(axis=0)))
 
 
 def _spread(count: int, pick: int = 5) -> list[int]:
@@ -751,11 +858,10 @@ def _spread(count: int, pick: int = 5) -> list[int]:
     return sorted(set(np.linspace(0, count - 1, min(pick, count)).round().astype(int).tolist()))
 
 
-def _fig_torque_iterations(ctx: _Context, Figure, joint=None):
+def _fig_torque_iterations(ctx: _Context, Figure, j: int):
     from matplotlib import colormaps
 
     r, fin = ctx.result, ctx.final
-    j = _select_joint(ctx, joint)
     iterates = [d for d in (r.iterates or []) if d.get("tau") is not None]
     fig = _new_figure(Figure, 9.5, 5.2)
     title = f"Torque of {ctx.names[j]} over the ILP iterations\n{ctx.headline()}"
@@ -765,15 +871,9 @@ def _fig_torque_iterations(ctx: _Context, Figure, joint=None):
     ax = fig.subplots()
     env = ctx.envelope(fin)
     if env is not None:
-        ax.fill_between(
-            fin.dense_t,
-            env[0][:, j],
-            env[1][:, j],
-            label="allowed along the final motion",
-            **_LIMIT_FILL,
+        _draw_envelope(
+            ax, fin.dense_t, env[0][:, j], env[1][:, j], "allowed along the final motion"
         )
-        ax.plot(fin.dense_t, env[1][:, j], **_LIMIT_EDGE)
-        ax.plot(fin.dense_t, env[0][:, j], **_LIMIT_EDGE)
     if ctx.actuators is not None:
         stall = ctx.actuators.torque_bounds(np.zeros(ctx.n))[1][j]
         ax.axhline(stall, color="tab:green", ls=":", lw=1.0, label="limit at rest")
@@ -793,14 +893,15 @@ def _fig_torque_iterations(ctx: _Context, Figure, joint=None):
             lw=2.2 if last else 1.3,
             drawstyle=step,
             label=f"iteration {d.get('iteration', k)}: {_kg(_num(d.get('payload_kg')))}"
-            + (" (final)" if last else ""),
+            + (" (final)" if last else " (start)" if d.get("iteration") == 0 else ""),
         )
     ax.axhline(0.0, color="0.6", lw=0.6)
     ax.set_xlabel("time (s)")
     ax.set_ylabel(f"torque of {ctx.names[j]} ({ctx.torque_unit(j)})")
     ax.set_xlim(fin.t[0], fin.t[-1])
     ax.grid(alpha=0.3)
-    fig.legend(*ax.get_legend_handles_labels(), fontsize=8, loc="outside right upper")
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=8, loc="outside lower center", ncols=3)
     fig.suptitle(title, fontsize=11)
     return fig
 
@@ -861,6 +962,7 @@ def plot_result(result, out_dir, formats=("png",), robot=None, *, torque_joint=N
         raise InputError(f"plot directory {str(out)!r} exists and is not a directory")
     out.mkdir(parents=True, exist_ok=True)
     ctx = _context(result, robot)
+    joint = _select_joint(ctx, torque_joint)
     if ctx.robot is None:
         warnings.warn(
             f"no robot model ({ctx.robot_problem}): figure path3d skipped, no joint ranges drawn",
@@ -872,7 +974,7 @@ def plot_result(result, out_dir, formats=("png",), robot=None, *, torque_joint=N
         "joints": _fig_joints,
         "path3d": _fig_path3d if ctx.robot is not None else None,
         "payload_history": _fig_payload_history,
-        "torque_iterations": lambda c, F: _fig_torque_iterations(c, F, torque_joint),
+        "torque_iterations": lambda c, F: _fig_torque_iterations(c, F, joint),
     }
     written = []
     for name in FIGURES:
