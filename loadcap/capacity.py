@@ -19,7 +19,7 @@ from .actuators import ActuatorModel
 from .dynamics.pinocchio_ import PinocchioDynamics
 from .payload import Payload
 from .robot import Robot
-from .trajectory import Trajectory
+from .trajectory import Trajectory, check_points
 
 #: rows whose mass coefficient is below this (use per kg) are treated as mass-independent
 _TINY = 1e-14
@@ -134,6 +134,7 @@ def payload_along(
     actuators: ActuatorModel,
     payload: Payload | None = None,
     tolerance: float = 0.0,
+    midpoints: bool = False,
 ) -> CarriedPayload:
     """Largest payload that the fixed ``trajectory`` can carry within ``actuators``' limits.
 
@@ -148,12 +149,17 @@ def payload_along(
         Shape of the payload (default: point mass at the payload frame).
     tolerance : float
         Limit use above 1 accepted (default 0: exact).
+    midpoints : bool
+        Check the limits at the interval midpoints too, on the state the trajectory's
+        scheme interpolates there (what the solver does with ``midpoint_limits``).
 
     Returns
     -------
     CarriedPayload
     """
     dynamics = robot if isinstance(robot, PinocchioDynamics) else PinocchioDynamics(robot, payload)
-    tau_robot, w = dynamics.split(trajectory.q, trajectory.v, trajectory.a)
-    g, s = row_coefficients(actuators, tau_robot, w, trajectory.v)
+    points = check_points(trajectory.nodes, trajectory.duration, trajectory.scheme, midpoints)
+    q, v, a = points.states(trajectory)
+    tau_robot, w = dynamics.split(q, v, a)
+    g, s = row_coefficients(actuators, tau_robot, w, v)
     return carried_payload(g, s, range_violation(dynamics.robot, trajectory.q), tolerance)

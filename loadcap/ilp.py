@@ -58,7 +58,7 @@ from .capacity import CarriedPayload, carried_payload, range_violation, row_coef
 from .dynamics.pinocchio_ import Linearisation, PinocchioDynamics
 from .lp import solve_lp
 from .settings import SolverSettings
-from .trajectory import Trajectory, integrate, project_to_goal
+from .trajectory import CheckPoints, Trajectory, check_points, integrate, project_to_goal
 from .transcription import Boundary, Layout, TrustRegion, build_lp
 
 STATUSES = {
@@ -178,13 +178,16 @@ class PayloadILP:
         n = dynamics.n
         self.weights = (np.full(n, settings.position_weight), np.full(n, settings.velocity_weight))
         self.timing = {"linearisation": 0.0, "assembly": 0.0, "lp": 0.0, "evaluation": 0.0}
+        self._points_key: tuple | None = None
+        self._points: CheckPoints | None = None
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self, trajectory: Trajectory, tau_lp=None, payload_lp=math.nan) -> Iterate:
         """The iterate of ``trajectory``: its payload in closed form (payload_along)."""
         t0 = time.perf_counter()
-        tau_robot, w = self.dynamics.split(trajectory.q, trajectory.v, trajectory.a)
-        g, s = row_coefficients(self.actuators, tau_robot, w, trajectory.v)
+        q, v, a = self.points_of(trajectory).states(trajectory)
+        tau_robot, w = self.dynamics.split(q, v, a)
+        g, s = row_coefficients(self.actuators, tau_robot, w, v)
         carried = carried_payload(
             g,
             s,
@@ -197,7 +200,26 @@ class PayloadILP:
             [np.abs(trajectory.q[-1] - b.goal), np.abs(trajectory.v[-1] - b.goal_velocity)]
         )
         self.timing["evaluation"] += time.perf_counter() - t0
-        return Iterate(trajectory, carried, err, tau_lp, payload_lp, tau_robot + mass * w)
+        K = trajectory.nodes  # the first K check points are the nodes
+        tau_nodes = tau_robot[:K] + mass * w[:K]
+        return Iterate(trajectory, carried, err, tau_lp, payload_lp, tau_nodes)
+
+    def points_of(self, trajectory: Trajectory) -> CheckPoints:
+        """Check points of ``trajectory``'s grid (nodes, and midpoints if set)."""
+        key = (trajectory.nodes, trajectory.duration, trajectory.scheme)
+        if self._points_key != key:
+            self._points = check_points(*key, midpoints=self.settings.midpoint_limits)
+            self._points_key = key
+        return self._points
+
+    def use_without_payload(self, trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+        """Limit use ``(C, r, n)`` at zero payload and the check-point times ``(C,)``."""
+        points = self.points_of(trajectory)
+        q, v, a = points.states(trajectory)
+        tau = self.dynamics.inverse_dynamics(q, v, a, 0.0)
+        c_tau, c_v, rhs = self.actuators.inequalities()
+        use = (c_tau[None] * tau[:, None, :] + c_v[None] * v[:, None, :]) / rhs[None]
+        return use, points.t
 
     def terminal_cost(self, error: np.ndarray) -> float:
         """``W.e`` of the soft terminal for errors ``(2n,)``."""
@@ -216,9 +238,7 @@ class PayloadILP:
 
     def restoration_merit(self, trajectory: Trajectory) -> float:
         t0 = time.perf_counter()
-        tau = self.dynamics.inverse_dynamics(trajectory.q, trajectory.v, trajectory.a, 0.0)
-        c_tau, c_v, rhs = self.actuators.inequalities()
-        use = (c_tau[None] * tau[:, None, :] + c_v[None] * trajectory.v[:, None, :]) / rhs[None]
+        use, _ = self.use_without_payload(trajectory)
         self.timing["evaluation"] += time.perf_counter() - t0
         return -_violation(use)
 
@@ -262,6 +282,7 @@ class PayloadILP:
         radius = s.initial_trust_radius
         failed_radius = math.inf
         damping_factor = s.step_damping
+        sigma = s.proximal_weight
         start_clock = time.perf_counter()
 
         current = self.evaluate(initial)
@@ -286,11 +307,18 @@ class PayloadILP:
                 traj = current.trajectory
                 m0 = current.carried.payload_kg if phase == "payload" else 0.0
                 t0 = time.perf_counter()
-                lin = self.dynamics.linearise(traj.q, traj.v, traj.a, m0)
+                points = self.points_of(traj)
+                lin = self.dynamics.linearise(*points.states(traj), m0)
                 t1 = time.perf_counter()
                 damping = damping_factor * max(1.0, m0) / (K * n) if phase == "payload" else 0.0
                 layout = Layout(
-                    K, n, soft=self.soft, restoration=phase == "restore", damped=damping > 0
+                    K,
+                    n,
+                    soft=self.soft,
+                    restoration=phase == "restore",
+                    damped=damping > 0,
+                    checks=points.count,
+                    torques=s.torque_columns,
                 )
                 trust = TrustRegion(radius, q_scale, q_scale / T, q_scale / T**2, m_scale)
                 problem = build_lp(
@@ -304,6 +332,8 @@ class PayloadILP:
                     weights=self.weights if self.soft else None,
                     fixed_payload=phase == "restore",
                     step_penalty=damping,
+                    points=points,
+                    proximal=sigma * max(1.0, m0) if phase == "payload" else 0.0,
                 )
                 t2 = time.perf_counter()
                 lp = solve_lp(problem, s.lp_solver)
@@ -343,7 +373,7 @@ class PayloadILP:
                     float(np.max(np.abs(da) / (q_scale / T**2))),
                 )
                 trial_traj = self.trial(traj, da)
-                lp_tau = linearised_torque(lin, dq, dv, da, dm)
+                lp_tau = linearised_torque(lin, dq, dv, da, dm, K)
                 if phase == "payload":
                     merit0 = self.merit(current)
                     # the model's gain in the merit (the damping price is not a gain)
@@ -366,13 +396,20 @@ class PayloadILP:
                 # criticality: the LP model's gain over a unit trust region is at most
                 # predicted / min(radius, 1) (the gain is concave in the radius)
                 criticality = predicted / min(radius, 1.0)
+                # restoring: stationary when the LP can shave off less than 0.1 % of the
+                # violation over a unit trust region
                 tolerance = (
                     s.improvement_tolerance * max(1.0, m0)
                     if phase == "payload"
-                    else s.violation_tolerance * 1e-3
+                    else max(1e-3 * -restore_merit, 1e-12)
                 )
                 stationary = criticality <= tolerance
 
+                if sigma > 0:
+                    if not accepted or ratio < s.shrink_ratio:
+                        sigma *= 4.0
+                    elif ratio > s.grow_ratio:
+                        sigma = max(0.25 * sigma, 1e-6 * s.proximal_weight)
                 if accepted:
                     current = candidate
                     accepted_list.append((iteration, candidate))
@@ -412,9 +449,13 @@ class PayloadILP:
                 history.append(record)
                 if self.callback:
                     self.callback(record)
-                if phase == "restore" and stationary and not accepted:
+                if phase == "restore" and stationary:
                     status = "infeasible"
                     break
+                if phase == "payload" and sigma > 0 and stationary:
+                    # the proximal QP's gain understates the LP's: confirm with pure LPs
+                    sigma = 0.0
+                    continue
                 if phase == "payload" and damping_factor > 0 and stationary:
                     # the damped LP stalls before the undamped one: relax the damping, and
                     # declare convergence only on the undamped LP
@@ -436,8 +477,11 @@ class PayloadILP:
 
         if stop_when_feasible and best.carried.feasible:
             status = "converged"
-        if not best.carried.feasible and status != "interrupted":
-            status = "infeasible"
+        if not best.carried.feasible:
+            # nothing carries zero payload: report the least violating trajectory found
+            best = current
+            if status != "interrupted":
+                status = "infeasible"
         blocking = ""
         if status == "infeasible":
             blocking = self.describe_blocking(current.trajectory)
@@ -452,25 +496,27 @@ class PayloadILP:
 
     def describe_blocking(self, trajectory: Trajectory) -> str:
         """Name the most violated limit of ``trajectory`` at zero payload."""
-        tau = self.dynamics.inverse_dynamics(trajectory.q, trajectory.v, trajectory.a, 0.0)
-        c_tau, c_v, rhs = self.actuators.inequalities()
-        use = (c_tau[None] * tau[:, None, :] + c_v[None] * trajectory.v[:, None, :]) / rhs[None]
+        use, times = self.use_without_payload(trajectory)
         k, r, i = np.unravel_index(np.argmax(use), use.shape)
         names = self.actuators.row_names()
         joint = self.dynamics.robot.joint_names[i]
         return (
             f"joint {joint!r} {names[r]} limit used at {use[k, r, i]:.3g}x "
-            f"at t = {trajectory.t[k]:.4g} s "
+            f"at t = {times[k]:.4g} s "
             f"even with zero payload"
         )
 
 
-def linearised_torque(lin: Linearisation, dq, dv, da, dm) -> np.ndarray:
-    """The LP's torque model ``tau + D_q dq + D_v dv + D_a da + w dm`` ``(K, n)``."""
+def linearised_torque(lin: Linearisation, dq, dv, da, dm, nodes: int | None = None) -> np.ndarray:
+    """The LP's torque model ``tau + D_q dq + D_v dv + D_a da + w dm`` at the nodes ``(K, n)``.
+
+    ``lin`` may cover more check points than the nodes; its first ``nodes`` are the nodes.
+    """
+    K = dq.shape[0] if nodes is None else nodes
     return (
-        lin.tau
-        + np.einsum("kij,kj->ki", lin.dtau_dq, dq)
-        + np.einsum("kij,kj->ki", lin.dtau_dv, dv)
-        + np.einsum("kij,kj->ki", lin.dtau_da, da)
-        + lin.w * dm
+        lin.tau[:K]
+        + np.einsum("kij,kj->ki", lin.dtau_dq[:K], dq)
+        + np.einsum("kij,kj->ki", lin.dtau_dv[:K], dv)
+        + np.einsum("kij,kj->ki", lin.dtau_da[:K], da)
+        + lin.w[:K] * dm
     )

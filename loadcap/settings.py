@@ -52,6 +52,19 @@ class SolverSettings:
     grow_ratio, shrink_ratio : float
         Above ``grow_ratio`` (and with the step on the trust boundary) the radius doubles;
         below ``shrink_ratio`` it halves.
+    step_damping : float, dimensionless
+        Experimental, off (0) by default: an l1 price on the acceleration step, in units
+        of ``max(1 kg, m) / (K n)`` per scaled acceleration.  Relaxed tenfold whenever the
+        damped LP stalls and dropped before convergence is declared.  Measured: it
+        changes which local optimum is reached (seed task 85.1 kg instead of 86.4 kg).
+    proximal_weight : float, dimensionless
+        Experimental, off (0) by default: a proximal term ``sigma/2 |d / S|^2`` with
+        ``sigma = proximal_weight * max(1 kg, m)`` turns the LPs into QPs that avoid the
+        trust-box corners; ``sigma`` adapts with the ratio test and is dropped (pure LPs)
+        before convergence is declared.  Measured (UR5, 50 nodes): 1.0 converges in ~70
+        subproblems to a local optimum of 47.4 kg where pure LPs need ~300 to reach
+        47.8 kg; on the seed task it ends at the 85.0 kg optimum (pure LPs: 86.4 kg) and
+        on the Panda its QPs are slow.  Kept for study, not the default.
     step_tolerance : float, dimensionless
         Converged when the scaled step (inf-norm) is below this ...
     improvement_tolerance : float, dimensionless
@@ -62,13 +75,27 @@ class SolverSettings:
     violation_tolerance : float, dimensionless
         Largest limit use above 1 at the nodes (and hard-goal error, rad, rad/s) accepted
         for ``converged``.
+    midpoint_limits : bool
+        Enforce the limits at the interval midpoints too (on the state the scheme
+        interpolates there), not only at the nodes.  This removes the trapezoid's
+        alternating-acceleration mode (``a_k = (-1)^k c`` leaves every node's q and v
+        unchanged while it changes every node's torque, and an LP exploits it) and halves
+        the excess of the limits between nodes; it doubles the actuator rows.
+    torque_columns : bool
+        Give the LP the torques as columns tied to the state by the linearised dynamics
+        (equality rows), rather than substituting them into the actuator rows: the same
+        LP, with far fewer nonzeros when a joint has several limit rows.
     dense_factor : int
         Verification grid is this many times denser than the nodes.
     dense_tolerance : float, dimensionless
-        Largest limit use above 1 accepted on the dense grid. A discretised optimum meets
-        the limits between nodes only to first order in the step (seed task, trapezoid:
-        worst use 1.029 / 1.016 / 1.007 / 1.003 at 50 / 100 / 200 / 400 nodes), so the
-        default 0.03 accepts 50 nodes and more; buy accuracy with ``nodes``.
+        Largest limit use above 1 accepted on the dense grid.  A discretised optimum meets
+        the limits between the points where they are enforced only to first order in the
+        step: with the limits at the nodes only, the seed task (trapezoid) reaches
+        1.029 / 1.016 / 1.007 / 1.003 at 50 / 100 / 200 / 400 nodes; with the midpoints
+        enforced too (the default) 1.0006 at 25 nodes and 1.0009 at 100; explicit Euler is
+        first order either way (1.022 at 100 nodes, 1.011 at 200).  The default 0.02 accepts
+        the trapezoid at any practical grid and Euler from about 150 nodes; buy accuracy with
+        ``nodes``.
     correction_tolerance : float, dimensionless
         Largest ``|tau_LP - tau_correction|`` relative to the torque limit accepted.
     simulate : bool
@@ -92,11 +119,14 @@ class SolverSettings:
     grow_ratio: float = 0.75
     shrink_ratio: float = 0.25
     step_damping: float = 0.0
+    proximal_weight: float = 0.0
     step_tolerance: float = 1e-6
     improvement_tolerance: float = 1e-4
     violation_tolerance: float = 1e-6
+    midpoint_limits: bool = True
+    torque_columns: bool = True
     dense_factor: int = 10
-    dense_tolerance: float = 0.03
+    dense_tolerance: float = 0.02
     correction_tolerance: float = 0.02
     simulate: bool = True
     cross_check: bool = True

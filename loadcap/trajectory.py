@@ -225,3 +225,76 @@ def resample(trajectory: Trajectory, nodes: int, scheme: str) -> Trajectory:
         trajectory.duration,
         scheme,
     )
+
+
+@dataclass
+class CheckPoints:
+    """Where the limits are enforced: the nodes, and optionally the interval midpoints.
+
+    Each check point's state is a fixed linear combination of node values (the scheme's
+    interpolation), written as a stencil per kind: ``stencil["q"]`` lists terms
+    ``(source kind, node index (C,), weight (C,))`` with
+    ``q_c = sum weight * source[node index]``, and the same for ``"v"`` and ``"a"``.
+
+    Midpoints (``t_k + h/2``), trapezoid: ``q = q_k + h (3 v_k + v_{k+1}) / 8``,
+    ``v = v_k + h (3 a_k + a_{k+1}) / 8``, ``a = (a_k + a_{k+1}) / 2``; euler:
+    ``q = q_k + h v_k / 2``, ``v = v_k + h a_k / 2``, ``a = a_k``.  The first ``K`` check
+    points are the nodes.
+    """
+
+    t: np.ndarray
+    nodes: int
+    stencil: dict
+
+    @property
+    def count(self) -> int:
+        return int(self.t.size)
+
+    def states(self, trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(q, v, a)`` at the check points, ``(C, n)`` each."""
+        source = {"q": trajectory.q, "v": trajectory.v, "a": trajectory.a}
+        out = []
+        for kind in ("q", "v", "a"):
+            x = np.zeros((self.count, trajectory.n))
+            for src, idx, weight in self.stencil[kind]:
+                x += weight[:, None] * source[src][idx]
+            out.append(x)
+        return out[0], out[1], out[2]
+
+
+def check_points(nodes: int, duration: float, scheme: str, midpoints: bool) -> CheckPoints:
+    """The nodes, plus the ``K - 1`` interval midpoints when ``midpoints``."""
+    K = int(nodes)
+    h = duration / (K - 1)
+    t_nodes = np.linspace(0.0, duration, K)
+    k = np.arange(K)
+    one = np.ones(K)
+    stencil = {kind: [(kind, k, one)] for kind in ("q", "v", "a")}
+    if not midpoints or K < 2:
+        return CheckPoints(t_nodes, K, stencil)
+    left = np.arange(K - 1)
+    right = left + 1
+    ones = np.ones(K - 1)
+    pad = np.zeros(K)
+    if scheme == "trapezoid":
+        mid = {
+            "q": [("q", left, ones), ("v", left, 3 * h / 8 * ones), ("v", right, h / 8 * ones)],
+            "v": [("v", left, ones), ("a", left, 3 * h / 8 * ones), ("a", right, h / 8 * ones)],
+            "a": [("a", left, 0.5 * ones), ("a", right, 0.5 * ones)],
+        }
+    else:
+        mid = {
+            "q": [("q", left, ones), ("v", left, h / 2 * ones)],
+            "v": [("v", left, ones), ("a", left, h / 2 * ones)],
+            "a": [("a", left, ones)],
+        }
+    full = {}
+    for kind in ("q", "v", "a"):
+        at_nodes = np.concatenate([k, np.zeros(K - 1, dtype=int)])
+        terms = [(kind, at_nodes, np.concatenate([one, np.zeros(K - 1)]))]
+        for src, idx, weight in mid[kind]:
+            at_mids = np.concatenate([np.zeros(K, dtype=int), idx])
+            terms.append((src, at_mids, np.concatenate([pad, weight])))
+        full[kind] = terms
+    t = np.concatenate([t_nodes, 0.5 * (t_nodes[:-1] + t_nodes[1:])])
+    return CheckPoints(t, K, full)

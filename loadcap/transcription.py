@@ -55,7 +55,7 @@ from qpsolvers import Problem
 
 from .actuators import ActuatorModel
 from .dynamics.pinocchio_ import Linearisation
-from .trajectory import Trajectory
+from .trajectory import CheckPoints, Trajectory, check_points
 
 
 @dataclass(frozen=True)
@@ -74,6 +74,12 @@ class Layout:
         Elastic slacks ``s`` (K n columns, one per node and joint) present.
     damped : bool
         Columns ``u >= |da| / S_a`` (K n) present, priced by the step penalty.
+    checks : int
+        Number of check points C (nodes and midpoints) when more than the nodes; the
+        restoration slacks are one per check point and joint.
+    torques : bool
+        Torque columns ``tau_c`` (C n), tied to the state by the linearised inverse
+        dynamics as equality rows; the actuator rows then hold two entries each.
     """
 
     nodes: int
@@ -81,6 +87,8 @@ class Layout:
     soft: bool = False
     restoration: bool = False
     damped: bool = False
+    checks: int = 0
+    torques: bool = False
 
     @property
     def block(self) -> int:
@@ -114,12 +122,24 @@ class Layout:
         return self.e_start + (2 * self.n if self.soft else 0)
 
     @property
+    def slack_block(self) -> int:
+        return max(self.checks, self.nodes) * self.n
+
+    @property
     def u_start(self) -> int:
-        return self.s_start + (self.block if self.restoration else 0)
+        return self.s_start + (self.slack_block if self.restoration else 0)
+
+    @property
+    def tau_start(self) -> int:
+        return self.u_start + (self.block if self.damped else 0)
 
     @property
     def size(self) -> int:
-        return self.u_start + (self.block if self.damped else 0)
+        return self.tau_start + (self.slack_block if self.torques else 0)
+
+    def tau(self, c, i):
+        """Column of the torque of joint ``i`` at check point ``c``."""
+        return self.tau_start + np.asarray(c) * self.n + np.asarray(i)
 
     def slices(self) -> dict[str, slice]:
         b = self.block
@@ -132,9 +152,11 @@ class Layout:
         if self.soft:
             out["e"] = slice(self.e_start, self.e_start + 2 * self.n)
         if self.restoration:
-            out["s"] = slice(self.s_start, self.s_start + b)
+            out["s"] = slice(self.s_start, self.s_start + self.slack_block)
         if self.damped:
             out["u"] = slice(self.u_start, self.u_start + b)
+        if self.torques:
+            out["tau"] = slice(self.tau_start, self.tau_start + self.slack_block)
         return out
 
     def pack(self, trajectory: Trajectory, payload_kg: float) -> np.ndarray:
@@ -227,58 +249,114 @@ def scheme_rows(layout: Layout, h: float, scheme: str) -> sp.csr_matrix:
 
 
 def actuator_rows(
-    layout: Layout, lin: Linearisation, v: np.ndarray, actuators: ActuatorModel
+    layout: Layout,
+    lin: Linearisation,
+    v: np.ndarray,
+    actuators: ActuatorModel,
+    points: CheckPoints | None = None,
 ) -> tuple[sp.csr_matrix, np.ndarray, np.ndarray]:
-    """Linearised actuator rows ``G d <= h`` at every node (normalised: 1 is the limit).
+    """Linearised actuator rows ``G d <= h`` at every check point (normalised: 1 is the limit).
+
+    Parameters
+    ----------
+    layout : Layout
+    lin : Linearisation
+        Torques and derivatives at the ``C`` check points.
+    v : (C, n) array
+        Joint rates at the check points.
+    actuators : ActuatorModel
+    points : CheckPoints, optional
+        Default: the nodes.  A check point's state is a stencil of node values, so its
+        rows reach the columns of the nodes around it.
 
     Returns
     -------
-    G : sparse (K r n, size)
-    h : (K r n,) array
+    G : sparse (C r n, size)
+    h : (C r n,) array
         ``1 - use`` at the current iterate.
-    use : (K, r, n) array
+    use : (C, r, n) array
         Current limit use of each row.
     """
     K, n = layout.nodes, layout.n
+    if points is None:
+        points = check_points(K, 1.0, "trapezoid", midpoints=False)
+    C = points.count
     c_tau, c_v, rhs = actuators.inequalities()
     R = c_tau.shape[0]
     ct = c_tau / rhs  # (R, n)
     cv = c_v / rhs
-    use = ct[None] * lin.tau[:, None, :] + cv[None] * v[:, None, :]  # (K, R, n)
-    # row index of (k, r, i)
-    row = np.arange(K * R * n).reshape(K, R, n)
-    kk = np.arange(K)[:, None, None, None]
+    use = ct[None] * lin.tau[:, None, :] + cv[None] * v[:, None, :]  # (C, R, n)
+    row = np.arange(C * R * n).reshape(C, R, n)
     jj = np.arange(n)[None, None, None, :]
-    row4 = np.broadcast_to(row[..., None], (K, R, n, n))
+    row4 = np.broadcast_to(row[..., None], (C, R, n, n))
     coef = ct[None, :, :, None]  # (1, R, n, 1)
+    column_of = {"q": layout.q, "v": layout.v, "a": layout.a}
     blocks = []
-    for offset_fn, D in ((layout.q, lin.dtau_dq), (layout.v, lin.dtau_dv), (layout.a, lin.dtau_da)):
-        cols = np.broadcast_to(offset_fn(kk, jj), (K, R, n, n))
-        vals = coef * D[:, None, :, :]  # (K, R, n, n)
-        blocks.append((row4.reshape(-1), cols.reshape(-1), vals.reshape(-1)))
-    # mass column
-    blocks.append(
-        (row.reshape(-1), np.zeros(row.size, dtype=int), (ct[None] * lin.w[:, None, :]).reshape(-1))
-    )
-    # speed term c_v dv_ki
-    k3 = np.broadcast_to(np.arange(K)[:, None, None], (K, R, n))
-    i3 = np.broadcast_to(np.arange(n)[None, None, :], (K, R, n))
-    blocks.append(
-        (
-            row.reshape(-1),
-            layout.v(k3, i3).reshape(-1),
-            np.broadcast_to(cv[None], (K, R, n)).reshape(-1),
+    i3 = np.broadcast_to(np.arange(n)[None, None, :], (C, R, n))
+    c3 = np.broadcast_to(np.arange(C)[:, None, None], (C, R, n))
+    if layout.torques:
+        # c_tau dtau_ci on the torque column; the dynamics are in torque_rows
+        vals = np.broadcast_to(ct[None], (C, R, n))
+        blocks.append((row.reshape(-1), layout.tau(c3, i3).reshape(-1), vals.reshape(-1)))
+    else:
+        for kind, D in (("q", lin.dtau_dq), ("v", lin.dtau_dv), ("a", lin.dtau_da)):
+            base = coef * D[:, None, :, :]  # (C, R, n, n)
+            for src, idx, weight in points.stencil[kind]:
+                cols = np.broadcast_to(column_of[src](idx[:, None, None, None], jj), (C, R, n, n))
+                vals = base * weight[:, None, None, None]
+                blocks.append((row4.reshape(-1), cols.reshape(-1), vals.reshape(-1)))
+        # mass column
+        blocks.append(
+            (
+                row.reshape(-1),
+                np.zeros(row.size, dtype=int),
+                (ct[None] * lin.w[:, None, :]).reshape(-1),
+            )
         )
-    )
+    # speed term c_v dv_ci, through the rate stencil
+    for src, idx, weight in points.stencil["v"]:
+        k3 = np.broadcast_to(idx[:, None, None], (C, R, n))
+        vals = cv[None] * weight[:, None, None]
+        blocks.append((row.reshape(-1), column_of[src](k3, i3).reshape(-1), vals.reshape(-1)))
     if layout.restoration:
         blocks.append(
-            (row.reshape(-1), (layout.s_start + k3 * n + i3).reshape(-1), -np.ones(row.size))
+            (row.reshape(-1), (layout.s_start + c3 * n + i3).reshape(-1), -np.ones(row.size))
         )
     r_all = np.concatenate([b[0] for b in blocks])
     c_all = np.concatenate([b[1] for b in blocks])
     v_all = np.concatenate([b[2] for b in blocks])
-    G = sp.csr_matrix((v_all, (r_all, c_all)), shape=(K * R * n, layout.size))
+    keep = v_all != 0.0
+    G = sp.csr_matrix((v_all[keep], (r_all[keep], c_all[keep])), shape=(C * R * n, layout.size))
     return G, (1.0 - use).reshape(-1), use
+
+
+def torque_rows(layout: Layout, lin: Linearisation, points: CheckPoints) -> sp.csr_matrix:
+    """Equality rows ``dtau_c - D_c . d(state_c) - w_c dm = 0`` tying the torque columns to
+    the linearised inverse dynamics at every check point (C n rows)."""
+    n = layout.n
+    C = points.count
+    row = np.arange(C * n).reshape(C, n)
+    jj = np.arange(n)[None, None, :]
+    row3 = np.broadcast_to(row[..., None], (C, n, n))
+    column_of = {"q": layout.q, "v": layout.v, "a": layout.a}
+    blocks = [
+        (
+            row.reshape(-1),
+            layout.tau(np.arange(C)[:, None], np.arange(n)[None, :]).reshape(-1),
+            np.ones(C * n),
+        )
+    ]
+    for kind, D in (("q", lin.dtau_dq), ("v", lin.dtau_dv), ("a", lin.dtau_da)):
+        for src, idx, weight in points.stencil[kind]:
+            cols = np.broadcast_to(column_of[src](idx[:, None, None], jj), (C, n, n))
+            vals = -D * weight[:, None, None]
+            blocks.append((row3.reshape(-1), cols.reshape(-1), vals.reshape(-1)))
+    blocks.append((row.reshape(-1), np.zeros(C * n, dtype=int), -lin.w.reshape(-1)))
+    r_all = np.concatenate([b[0] for b in blocks])
+    c_all = np.concatenate([b[1] for b in blocks])
+    v_all = np.concatenate([b[2] for b in blocks])
+    keep = v_all != 0.0
+    return sp.csr_matrix((v_all[keep], (r_all[keep], c_all[keep])), shape=(C * n, layout.size))
 
 
 def build_lp(
@@ -292,6 +370,8 @@ def build_lp(
     weights: tuple[np.ndarray, np.ndarray] | None = None,
     fixed_payload: bool = False,
     step_penalty: float = 0.0,
+    points: CheckPoints | None = None,
+    proximal: float = 0.0,
 ) -> Problem:
     """Assemble the LP in the step ``d`` about ``(trajectory, payload_kg)``.
 
@@ -315,6 +395,13 @@ def build_lp(
         Price (objective units) of each ``u_j >= |da_j| / S_a`` (``layout.damped``): an
         l1 damping of the step that keeps the LP from throwing every acceleration to a
         corner of the trust box for a negligible gain.
+    points : CheckPoints, optional
+        Where the actuator rows apply (default: the nodes); ``lin`` is evaluated there.
+    proximal : float
+        Weight ``sigma`` of a proximal term ``sigma/2 sum (d_j / S_j)^2`` on the scaled
+        step of the positions, rates and accelerations (0, the default: a pure LP with
+        ``P = 0``).  It makes the subproblem a QP that prefers short steps along
+        directions of little gain; at a stationary point the step and the term vanish.
 
     Returns
     -------
@@ -328,7 +415,7 @@ def build_lp(
     # objective
     c = np.zeros(layout.size)
     if layout.restoration:
-        c[layout.s_start : layout.s_start + layout.block] = 1.0 / layout.block
+        c[layout.s_start : layout.s_start + layout.slack_block] = 1.0 / layout.slack_block
     else:
         c[0] = -1.0
     if layout.soft:
@@ -337,7 +424,10 @@ def build_lp(
         c[layout.e_start + n : layout.e_start + 2 * n] = weights[1]
 
     # inequalities: actuators (+ soft terminal)
-    G_act, h_act, _ = actuator_rows(layout, lin, trajectory.v, actuators)
+    if points is None:
+        points = check_points(K, trajectory.duration, trajectory.scheme, midpoints=False)
+    v_points = points.states(trajectory)[1]
+    G_act, h_act, _ = actuator_rows(layout, lin, v_points, actuators, points)
     G_parts, h_parts = [G_act], [h_act]
     if layout.soft:
         idx = np.arange(n)
@@ -369,6 +459,9 @@ def build_lp(
     E = scheme_rows(layout, h_step, trajectory.scheme)
     A_parts = [E]
     b_parts = [-(E @ x0)]
+    if layout.torques:
+        A_parts.append(torque_rows(layout, lin, points))
+        b_parts.append(np.zeros(points.count * n))
     idx = np.arange(n)
     fixed = [
         (layout.q(0, idx), boundary.start - trajectory.q[0]),
@@ -409,5 +502,14 @@ def build_lp(
         lb[sl["s"]], ub[sl["s"]] = 0.0, big
     if layout.damped:
         lb[sl["u"]], ub[sl["u"]] = 0.0, r
-    P = sp.csc_matrix((layout.size, layout.size))
+    if layout.torques:
+        # torques follow from the state; a wide box only keeps every bound finite
+        lb[sl["tau"]], ub[sl["tau"]] = -big, big
+    if proximal > 0:
+        diag = np.zeros(layout.size)
+        for key, scale in (("q", trust.q_scale), ("v", trust.v_scale), ("a", trust.a_scale)):
+            diag[sl[key]] = proximal / _per_node(scale, K, n) ** 2
+        P = sp.diags(diag, format="csc")
+    else:
+        P = sp.csc_matrix((layout.size, layout.size))
     return Problem(P=P, q=c, G=G, h=h, A=A, b=b, lb=lb, ub=ub)

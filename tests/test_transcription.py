@@ -217,3 +217,69 @@ def test_restoration_lp_has_elastic_slacks(seed):
     d = np.zeros(layout.size)
     d[sl["s"]] = excess.reshape(-1)
     assert np.all(problem.G @ d <= problem.h + 1e-9)
+
+
+@pytest.mark.parametrize("scheme", ["trapezoid", "euler"])
+def test_midpoint_rows_match_finite_differences(seed, scheme):
+    """Rows at the interval midpoints: the state there is the scheme's interpolation."""
+    from loadcap.trajectory import check_points
+
+    task, dyn = seed
+    rng = np.random.default_rng(11)
+    traj = quintic(task.start, task.goal, task.duration, K, scheme)
+    points = check_points(K, task.duration, scheme, midpoints=True)
+    assert points.count == 2 * K - 1
+    # the midpoint states are those of the dense interpolation
+    q_c, v_c, a_c = points.states(traj)
+    dense = traj.dense(2)
+    np.testing.assert_allclose(q_c[K:], dense.q[1::2], atol=1e-12)
+    np.testing.assert_allclose(v_c[K:], dense.v[1::2], atol=1e-12)
+    np.testing.assert_allclose(a_c[K:], dense.a[1::2], atol=1e-12)
+    m0 = 15.0
+    lin = dyn.linearise(q_c, v_c, a_c, m0)
+    layout = Layout(K, 3, checks=points.count)
+    G, _, _ = actuator_rows(layout, lin, v_c, task.actuators, points)
+    d = rng.normal(size=layout.size)
+    dm, dq, dv, da = layout.unpack_step(d)
+    eps = 1e-6
+
+    def use_at(s):
+        moved = loadcap.Trajectory(
+            traj.t, traj.q + s * dq, traj.v + s * dv, traj.a + s * da, scheme
+        )
+        return use_of(task, dyn, *points.states(moved), m0 + s * dm)
+
+    fd = (use_at(eps) - use_at(-eps)) / (2 * eps)
+    np.testing.assert_allclose(
+        (G @ d).reshape(fd.shape), fd, atol=1e-6 * max(1.0, np.abs(fd).max())
+    )
+
+
+def test_torque_columns_give_the_same_lp(seed):
+    """Torques as columns tied by equality rows, or substituted: one LP, one optimum."""
+    from loadcap.trajectory import check_points
+
+    task, dyn = seed
+    traj = quintic(task.start, task.goal, task.duration, K)
+    points = check_points(K, task.duration, "trapezoid", midpoints=True)
+    lin = dyn.linearise(*points.states(traj), 30.0)
+    objectives = []
+    for torques in (False, True):
+        layout = Layout(K, 3, checks=points.count, torques=torques)
+        problem = build_lp(
+            layout,
+            traj,
+            30.0,
+            lin,
+            task.actuators,
+            boundary_of(task),
+            trust_of(task, 1.0),
+            points=points,
+        )
+        if torques:
+            # at most 4 nonzeros per actuator row: the torque and the rate's stencil
+            assert problem.G.nnz <= 4 * problem.G.shape[0]
+        outcome = solve_lp(problem, "clarabel")
+        assert outcome.found
+        objectives.append(outcome.objective)
+    assert objectives[0] == pytest.approx(objectives[1], rel=1e-7)
