@@ -149,9 +149,11 @@ def simulate(
     n = trajectory.n
     h = trajectory.step
     if trajectory.scheme == "trapezoid":
+        slopes = np.diff(tau, axis=0) / h  # (K-1, n)
 
         def torque(t):
-            return np.array([np.interp(t, t_nodes, tau[:, i]) for i in range(n)])
+            k = min(max(int(t / h), 0), len(t_nodes) - 2)
+            return tau[k] + slopes[k] * (t - t_nodes[k])
 
     else:
 
