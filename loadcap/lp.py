@@ -10,6 +10,7 @@ offers on request).  Back-end exceptions and warnings never leak: a failure is a
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import sys
 import time
@@ -34,8 +35,13 @@ class LPOutcome:
     x : (N,) array or None
     objective : float
     status : str
-        The back-end's status, in its words.
+        The back-end's status, in its words (both back-ends' when the fallback answered).
     solve_time_s : float
+        Time of every back-end tried, s.
+    solver : str
+        The back-end whose ``x`` this is (the requested one, or the fallback).
+    residual : float
+        Primal residual of ``x`` (see the module docstring); NaN without ``x``.
     """
 
     found: bool
@@ -43,12 +49,22 @@ class LPOutcome:
     objective: float
     status: str
     solve_time_s: float
+    solver: str = ""
+    residual: float = math.nan
 
 
 def available_lp_solvers() -> list[str]:
     """Names of the qpsolvers back-ends installed that take sparse problems."""
     return sorted(set(qpsolvers.available_solvers) & set(qpsolvers.sparse_solvers))
 
+
+#: largest primal residual (relative to ``1 + max |rhs|``) of an accepted LP solution
+RESIDUAL_TOLERANCE = 1e-7
+#: back-end tried when the requested one fails (if installed and different)
+FALLBACK = "highs"
+#: statuses, other than the back-end's "found", whose solution is used (after the residual
+#: check): Clarabel met its reduced tolerances
+_ALMOST = {"AlmostSolved"}
 
 #: tight tolerances: the trust-region ratio test compares predicted and actual changes
 _OPTIONS = {
@@ -86,9 +102,28 @@ def check_solver(name: str) -> None:
         raise SolverError(f"unknown LP solver {name!r}; installed back-ends: {', '.join(known)}")
 
 
-def solve_lp(problem: Problem, solver: str = "clarabel") -> LPOutcome:
-    """Solve ``min q^T x`` s.t. ``G x <= h, A x = b, lb <= x <= ub`` with back-end ``solver``."""
-    check_solver(solver)
+def primal_residual(problem: Problem, x: np.ndarray) -> float:
+    """Largest violation of ``G x <= h``, ``A x = b``, ``lb <= x <= ub`` by ``x``, relative
+    to ``1 + max |rhs|`` (dimensionless)."""
+    worst, scale = 0.0, 0.0
+    for rows, rhs, equality in ((problem.G, problem.h, False), (problem.A, problem.b, True)):
+        if rows is None or rhs is None or np.size(rhs) == 0:
+            continue
+        gap = rows @ x - rhs
+        worst = max(worst, float(np.max(np.abs(gap) if equality else gap)))
+        scale = max(scale, float(np.max(np.abs(rhs))))
+    for bound, sign in ((problem.lb, 1.0), (problem.ub, -1.0)):
+        if bound is None:
+            continue
+        finite = np.isfinite(bound)
+        if np.any(finite):
+            worst = max(worst, float(np.max(sign * (bound[finite] - x[finite]))))
+            scale = max(scale, float(np.max(np.abs(bound[finite]))))
+    return worst / (1.0 + scale)
+
+
+def _solve_once(problem: Problem, solver: str) -> LPOutcome:
+    """One back-end on one LP; every failure becomes ``found = False``."""
     start = time.perf_counter()
     quiet = _native_stdout_silenced() if solver not in _BANNER_SHOWN else contextlib.nullcontext()
     try:
@@ -96,17 +131,75 @@ def solve_lp(problem: Problem, solver: str = "clarabel") -> LPOutcome:
             warnings.simplefilter("ignore")
             solution = qpsolvers.solve_problem(problem, solver=solver, **_OPTIONS.get(solver, {}))
         _BANNER_SHOWN.add(solver)
-    except Exception as exc:  # every back-end has its own exception types
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException as exc:  # each back-end has its own types; Rust panics are BaseException
         return LPOutcome(
             False,
             None,
             np.nan,
             f"{solver} failed: {type(exc).__name__}: {exc}",
             time.perf_counter() - start,
+            solver,
         )
     elapsed = time.perf_counter() - start
-    status = str(solution.extras.get("status", "found" if solution.found else "not found"))
+    extras = getattr(solution, "extras", None) or {}
+    status = str(extras.get("status", "found" if solution.found else "not found"))
     x = solution.x
-    if not solution.found or x is None or not np.all(np.isfinite(x)):
-        return LPOutcome(False, None, np.nan, f"{solver}: {status}", elapsed)
-    return LPOutcome(True, np.asarray(x, dtype=float), float(problem.q @ x), status, elapsed)
+    usable = bool(solution.found) or status in _ALMOST
+    if not usable or x is None:
+        return LPOutcome(False, None, np.nan, f"{solver}: {status}", elapsed, solver)
+    x = np.asarray(x, dtype=float).reshape(-1)
+    if x.shape != problem.q.shape or not np.all(np.isfinite(x)):
+        return LPOutcome(
+            False, None, np.nan, f"{solver}: {status}, but x is not finite", elapsed, solver
+        )
+    residual = primal_residual(problem, x)
+    if not residual <= RESIDUAL_TOLERANCE:
+        return LPOutcome(
+            False,
+            None,
+            np.nan,
+            f"{solver}: {status}, but the constraints are violated by {residual:.2g}",
+            elapsed,
+            solver,
+            residual,
+        )
+    return LPOutcome(True, x, float(problem.q @ x), status, elapsed, solver, residual)
+
+
+def solve_lp(
+    problem: Problem, solver: str = "clarabel", fallback: str | None = FALLBACK
+) -> LPOutcome:
+    """Solve ``min q^T x`` s.t. ``G x <= h, A x = b, lb <= x <= ub`` with back-end ``solver``.
+
+    Parameters
+    ----------
+    problem : qpsolvers.Problem
+        The LP (``P`` zero or None).
+    solver : str
+        Installed sparse qpsolvers back-end.
+    fallback : str or None
+        Back-end tried when ``solver`` fails (skipped when None, not installed, or the same
+        as ``solver``).
+
+    Returns
+    -------
+    LPOutcome
+        Never raises for a failing back-end.
+
+    Raises
+    ------
+    SolverError
+        ``solver`` is not an installed back-end.
+    """
+    check_solver(solver)
+    first = _solve_once(problem, solver)
+    if first.found or fallback is None or fallback == solver:
+        return first
+    if fallback not in available_lp_solvers():
+        return first
+    second = _solve_once(problem, fallback)
+    second.status = f"{first.status}; then {second.status}"
+    second.solve_time_s += first.solve_time_s
+    return second

@@ -7,6 +7,8 @@ per degree of freedom, angles for continuous joints; non-finite numbers are ``nu
                           when ``status`` is ``converged``
 ``payload_before_kg``     what the starting trajectory can carry ("before optimisation")
 ``status``, ``message``   how the run ended, in words (see :data:`STATUS_TEXT`)
+``shortest_feasible_duration_s`` for an ``infeasible`` motion, the shortest duration (s)
+                          feasible with zero payload; ``null`` when not computed or found
 ``t``, ``q``, ``v``, ``a`` the final trajectory at the nodes
 ``tau``                   the LP torques at the nodes (the linear model of the last LP)
 ``tau_check``             the correction torques: RNEA with the payload on ``(q, v, a)``
@@ -23,6 +25,7 @@ per degree of freedom, angles for continuous joints; non-finite numbers are ``nu
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -36,13 +39,18 @@ from .errors import InputError
 
 STATUS_TEXT = {
     "converged": "converged and verified against the nonlinear dynamics",
-    "unverified": "the iteration converged but the verification failed (see verification.reasons)",
-    "max_iterations": "stopped at the iteration limit; the payload is that of the last verified iterate",
+    "unverified": (
+        "the iteration converged but the verification failed (see verification.reasons)"
+    ),
+    "max_iterations": (
+        "stopped at the iteration limit; the payload is that of the last verified iterate"
+    ),
     "time_limit": "stopped at the time limit; the payload is that of the last verified iterate",
     "stalled": "the trust region collapsed before convergence",
     "lp_failure": "the LP back-end failed; the payload is that of the last verified iterate",
     "interrupted": "interrupted; the payload is that of the last verified iterate",
     "infeasible": "the motion is impossible even with zero payload",
+    "numerical_failure": "the iteration broke down; the payload is that of the starting trajectory",
 }
 
 _ARRAYS = ("t", "q", "v", "a", "tau", "tau_check")
@@ -62,7 +70,8 @@ class PayloadResult:
     ----------
     status : str
         ``converged`` (the only success), ``unverified``, ``max_iterations``, ``time_limit``,
-        ``stalled``, ``lp_failure``, ``interrupted`` or ``infeasible``.
+        ``stalled``, ``lp_failure``, ``numerical_failure``, ``interrupted`` or
+        ``infeasible``.
     message : str
         The status in words, with the reason.
     payload_kg : float
@@ -86,6 +95,12 @@ class PayloadResult:
     timing_s : dict
     task : dict
     joint_names : list of str
+    version : str
+        loadcap version that produced it.
+    shortest_feasible_duration_s : float or None
+        For an ``infeasible`` motion: the shortest duration (s) shown feasible with zero
+        payload (:func:`loadcap.feasibility.search_shortest_duration`); None otherwise, or
+        when none was found.
     """
 
     status: str
@@ -106,6 +121,7 @@ class PayloadResult:
     task: dict = field(default_factory=dict)
     joint_names: list = field(default_factory=list)
     version: str = ""
+    shortest_feasible_duration_s: float | None = None
 
     @property
     def success(self) -> bool:
@@ -125,6 +141,11 @@ class PayloadResult:
             "status": self.status,
             "message": self.message,
             "iterations": self.iterations,
+            "shortest_feasible_duration_s": (
+                None
+                if self.shortest_feasible_duration_s is None
+                else _finite_or_none(float(self.shortest_feasible_duration_s))
+            ),
         }
         for name in _ARRAYS:
             data[name] = np.asarray(getattr(self, name), dtype=float).tolist()
@@ -148,17 +169,18 @@ class PayloadResult:
             directory = path.parent if str(path.parent) else Path(".")
             fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
             try:
-                # mkstemp makes the file private; a result file is an ordinary file
-                umask = os.umask(0)
-                os.umask(umask)
-                os.chmod(tmp, 0o666 & ~umask)
-                with os.fdopen(fd, "w") as fh:
+                with os.fdopen(fd, "w") as fh:  # owns fd from here on
+                    # mkstemp makes the file private; a result file is an ordinary file
+                    umask = os.umask(0)
+                    os.umask(umask)
+                    os.chmod(tmp, 0o666 & ~umask)
                     fh.write(text)
                     fh.flush()
                     os.fsync(fh.fileno())
                 os.replace(tmp, path)
             except BaseException:
-                if os.path.exists(tmp):
+                # an interrupted write leaves the old file (or none), never half a file
+                with contextlib.suppress(OSError):
                     os.unlink(tmp)
                 raise
         return text
@@ -169,6 +191,7 @@ class PayloadResult:
             arrays = {name: np.asarray(data[name], dtype=float) for name in _ARRAYS}
             payload = data["payload_kg"]
             before = data.get("payload_before_kg")
+            shortest = data.get("shortest_feasible_duration_s")
             return cls(
                 status=data["status"],
                 message=data.get("message", ""),
@@ -182,6 +205,7 @@ class PayloadResult:
                 task=data.get("task", {}),
                 joint_names=data.get("joint_names", []),
                 version=data.get("version", ""),
+                shortest_feasible_duration_s=None if shortest is None else float(shortest),
                 **arrays,
             )
         except (KeyError, TypeError, ValueError) as exc:
@@ -217,30 +241,38 @@ class PayloadResult:
             f"before optimisation (starting trajectory): {self.payload_before_kg:.4f} kg",
             f"iterations:      {self.iterations} LPs",
         ]
+        if self.shortest_feasible_duration_s is not None:
+            lines.append(
+                f"shortest duration feasible with zero payload: "
+                f"{self.shortest_feasible_duration_s:.4g} s"
+            )
         if v:
             tol = v.get("tolerances", {})
             lines.append("verification:")
             corr = v.get("correction_max")
             if corr is not None:
                 lines.append(
-                    f"  correction torques (RNEA vs LP):     {100 * corr:.3g} % of the torque limit "
-                    f"(tolerance {100 * tol.get('correction', math.nan):.3g} %)"
+                    f"  correction torques (RNEA vs LP):     {100 * corr:.3g} % of the torque "
+                    f"limit (tolerance {100 * tol.get('correction', math.nan):.3g} %)"
                 )
             if v.get("correction_rl_max") is not None:
                 lines.append(
-                    f"  correction torques (R-L model vs LP): {100 * v['correction_rl_max']:.3g} %; "
-                    f"the two models differ by {v['model_discrepancy']:.2g} of the limit"
+                    f"  correction torques (R-L model vs LP): "
+                    f"{100 * v['correction_rl_max']:.3g} %; the two models differ by "
+                    f"{v['model_discrepancy']:.2g} of the limit"
                 )
             if v.get("dense_use_max") is not None:
                 lines.append(
-                    f"  limit use at the nodes {v['node_use_max']:.6f}; on a {v['dense_factor']}x denser grid "
-                    f"{v['dense_use_max']:.4f} (accepted up to {1 + tol.get('dense', math.nan):.4f})"
+                    f"  limit use at the nodes {v['node_use_max']:.6f}; on a "
+                    f"{v['dense_factor']}x denser grid {v['dense_use_max']:.4f} "
+                    f"(accepted up to {1 + tol.get('dense', math.nan):.4f})"
                 )
             sim = v.get("simulation") or {}
             if sim.get("terminal_position_error") is not None:
                 lines.append(
                     f"  forward simulation under the LP torques: terminal error "
-                    f"{sim['terminal_position_error']:.3g} rad, {sim['terminal_velocity_error']:.3g} rad/s"
+                    f"{sim['terminal_position_error']:.3g} rad, "
+                    f"{sim['terminal_velocity_error']:.3g} rad/s"
                 )
             for reason in v.get("reasons", []):
                 lines.append(f"  FAILED: {reason}")

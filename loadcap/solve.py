@@ -1,8 +1,28 @@
 """``solve``: task -> starting trajectory -> trust-region ILP -> verification -> result.
 
 This module only orchestrates; each arrow lives in its own module
-(:mod:`~loadcap.trajectory`, :mod:`~loadcap.ilp`, :mod:`~loadcap.verify`,
-:mod:`~loadcap.result`).
+(:mod:`~loadcap.feasibility`, :mod:`~loadcap.trajectory`, :mod:`~loadcap.ilp`,
+:mod:`~loadcap.verify`, :mod:`~loadcap.result`).
+
+What can go wrong, and what :func:`solve` returns then (never a traceback for a hard
+problem; malformed input raises a :class:`~loadcap.errors.LoadcapError` before any work):
+
+- a start or goal state that violates the limits by itself (the arm cannot even be held
+  there): status ``infeasible`` before any LP, the message naming state, joint and limit;
+- a motion impossible with zero payload: ``infeasible``, the limit that blocks it, and the
+  shortest duration that is feasible with zero payload (bisection,
+  :func:`~loadcap.feasibility.search_shortest_duration`), also in
+  ``shortest_feasible_duration_s``;
+- the LP back-end failing, or the time limit reached, while no trajectory carrying zero
+  payload is known yet: ``lp_failure`` or ``time_limit``, not ``infeasible`` (nothing was
+  shown); :func:`honest_status` reads that off the loop's history;
+- the LP back-end failing later: ``lp_failure`` with the last verified iterate (the LP
+  layer first retries a failed LP with a second back-end, :mod:`loadcap.lp`);
+- the iteration or time limit: ``max_iterations`` / ``time_limit`` with the best verified
+  iterate;
+- any other exception inside the loop (a numerical breakdown): ``numerical_failure`` with
+  the starting trajectory as the answer when it carries a payload, the history kept;
+- an exception inside the verification: ``unverified``, the answer kept.
 """
 
 from __future__ import annotations
@@ -17,7 +37,8 @@ from ._version import __version__
 from .capacity import payload_along
 from .dynamics.pinocchio_ import PinocchioDynamics
 from .errors import LoadcapError
-from .ilp import IterationRecord, PayloadILP
+from .feasibility import boundary_state_problems, search_shortest_duration
+from .ilp import ILPOutcome, IterationRecord, PayloadILP
 from .lp import check_solver
 from .result import STATUS_TEXT, PayloadResult
 from .task import Task
@@ -89,6 +110,97 @@ def starting_trajectory(task: Task, initial: Trajectory | None = None) -> Trajec
     return guess
 
 
+def _failed_lp(record: IterationRecord | None) -> bool:
+    """The record is of an LP that the back-end failed (the loop stores no prediction)."""
+    return record is not None and not math.isfinite(record.predicted)
+
+
+def honest_status(outcome: ILPOutcome, settings) -> tuple[str, str]:
+    """The loop's status and message, except that ``infeasible`` is kept only when the loop
+    stopped for lack of progress or at its iteration limit: when the restoration phase
+    ended on LP failures or at the time limit, nothing was shown infeasible."""
+    status, message = outcome.status, outcome.message
+    if status != "infeasible":
+        return status, message
+    last = outcome.history[-1] if outcome.history else None
+    blocking = (
+        f" (most violated at the last iterate: {outcome.blocking})" if outcome.blocking else ""
+    )
+    if _failed_lp(last):
+        return "lp_failure", (
+            f"the LP back-end failed before a trajectory carrying zero payload was found "
+            f"({last.lp_status}); whether the motion is feasible is unknown{blocking}"
+        )
+    stationary_stop = (
+        last is not None
+        and not last.accepted
+        and math.isfinite(last.predicted)
+        and last.predicted <= settings.violation_tolerance * 1e-3
+    )
+    if outcome.timing_s.get("loop", 0.0) > settings.time_limit_s and not stationary_stop:
+        return "time_limit", (
+            "stopped at the time limit before a trajectory carrying zero payload was found; "
+            f"whether the motion is feasible is unknown{blocking}"
+        )
+    if len(outcome.history) >= settings.max_iterations and not stationary_stop:
+        message += f" (within the iteration limit of {settings.max_iterations} LPs)"
+    return status, message
+
+
+def _duration_clause(search) -> str:
+    """The shortest-duration part of an ``infeasible`` message."""
+    if search is None:
+        return ""
+    if search.duration_s is not None:
+        return (
+            f"; the shortest duration feasible with zero payload is {search.duration_s:.4g} s "
+            f"(bisection, {search.evaluations} feasibility tests)"
+        )
+    return (
+        f"; no duration feasible with zero payload was found ({search.reason} after "
+        f"{search.evaluations} feasibility tests, bracket {search.bracket})"
+    )
+
+
+def _boundary_result(task, guess, dynamics, problems, clock) -> PayloadResult:
+    """The answer when a boundary state fails by itself: no LP is worth solving."""
+    tau = dynamics.inverse_dynamics(guess.q, guess.v, guess.a, 0.0)
+    message = (
+        "the start or goal state violates the limits by itself, before any motion: "
+        + "; ".join(problems)
+        + "; no trajectory or duration can help (change the state, the payload frame or "
+        "the actuators)"
+    )
+    return PayloadResult(
+        status="infeasible",
+        message=message,
+        payload_kg=0.0,
+        payload_before_kg=0.0,
+        t=guess.t.copy(),
+        q=guess.q.copy(),
+        v=guess.v.copy(),
+        a=guess.a.copy(),
+        tau=tau,
+        tau_check=tau.copy(),
+        initial={**guess.to_dict(), "tau": tau.tolist()},
+        timing_s={"total": time.perf_counter() - clock},
+        task=task.to_dict(),
+        joint_names=list(task.robot.joint_names),
+        version=__version__,
+        shortest_feasible_duration_s=None,
+    )
+
+
+def _numerical_failure(ilp, guess, records, exc) -> ILPOutcome:
+    """An outcome for a loop that raised: the starting iterate, the history so far."""
+    start = ilp.evaluate(guess)
+    message = (
+        f"the iteration broke down after {len(records)} LPs ({type(exc).__name__}: {exc}); "
+        "the answer is the starting trajectory"
+    )
+    return ILPOutcome("numerical_failure", message, start, start, list(records), dict(ilp.timing))
+
+
 def solve(
     task: Task,
     initial: Trajectory | None = None,
@@ -131,13 +243,43 @@ def solve(
         robot.limits.upper,
     )
     guess = starting_trajectory(task, initial)
+    problems = boundary_state_problems(task)
+    if problems:
+        return _boundary_result(task, guess, dynamics, problems, clock)
     before = payload_along(dynamics, guess, task.actuators, tolerance=settings.violation_tolerance)
 
-    ilp = PayloadILP(dynamics, task.actuators, boundary, settings, callback)
-    outcome = ilp.run(guess)
+    records: list[IterationRecord] = []
+    user_errors: list[BaseException] = []
+
+    def record(rec: IterationRecord) -> None:
+        records.append(rec)
+        if callback is not None:
+            try:
+                callback(rec)
+            except BaseException as exc:  # the caller's own error is theirs: re-raised
+                user_errors.append(exc)
+                raise
+
+    ilp = PayloadILP(dynamics, task.actuators, boundary, settings, record)
+    try:
+        outcome = ilp.run(guess)
+    except Exception as exc:
+        if user_errors and exc is user_errors[-1]:
+            raise
+        outcome = _numerical_failure(ilp, guess, records, exc)
     best = outcome.iterate
-    status, message = outcome.status, outcome.message
+    status, message = honest_status(outcome, settings)
     timing = dict(outcome.timing_s)
+
+    search = None
+    if status == "infeasible":
+        t_search = time.perf_counter()
+        remaining = settings.time_limit_s - (t_search - clock)
+        search = search_shortest_duration(
+            task, known_infeasible=True, time_budget_s=max(remaining, 0.0)
+        )
+        message += _duration_clause(search)
+        timing["duration_search"] = time.perf_counter() - t_search
 
     t_verify = time.perf_counter()
     tau_lp = best.tau_lp if best.tau_lp is not None else best.tau
@@ -152,6 +294,10 @@ def solve(
         except KeyboardInterrupt:
             # the answer is kept, unverified: a Ctrl-C must not lose the result
             status, message = "interrupted", "interrupted during the verification; not verified"
+        except Exception as exc:  # a breakdown of the checks must not lose the answer either
+            if status == "converged":
+                status = "unverified"
+            message = f"{message}; the verification failed to run ({type(exc).__name__}: {exc})"
         else:
             verification = check.to_dict()
             if why:
@@ -190,4 +336,5 @@ def solve(
         task=task.to_dict(),
         joint_names=list(robot.joint_names),
         version=__version__,
+        shortest_feasible_duration_s=None if search is None else search.duration_s,
     )
