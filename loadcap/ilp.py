@@ -288,6 +288,8 @@ class PayloadILP:
         current = self.evaluate(initial)
         initial_it = current
         best = current
+        #: the best feasible iterate so far, readable if the loop is broken off by an error
+        self.best = current
         history: list[IterationRecord] = []
         phase = "payload" if current.carried.feasible else "restore"
         restore_merit = self.restoration_merit(initial) if phase == "restore" else 0.0
@@ -432,6 +434,7 @@ class PayloadILP:
                     not best.carried.feasible or self.merit(current) >= self.merit(best)
                 ):
                     best = current
+                    self.best = best
                 record = IterationRecord(
                     iteration,
                     phase if accepted else ("payload" if phase == "payload" else "restore"),

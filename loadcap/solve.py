@@ -192,13 +192,18 @@ def _boundary_result(task, guess, dynamics, problems, clock) -> PayloadResult:
 
 
 def _numerical_failure(ilp, guess, records, exc) -> ILPOutcome:
-    """An outcome for a loop that raised: the starting iterate, the history so far."""
+    """An outcome for a loop that raised: the best iterate it had, the history so far."""
     start = ilp.evaluate(guess)
+    best = getattr(ilp, "best", None)
+    if best is None or not best.carried.feasible:
+        best, what = start, "the starting trajectory"
+    else:
+        what = "the best iterate found before"
     message = (
         f"the iteration broke down after {len(records)} LPs ({type(exc).__name__}: {exc}); "
-        "the answer is the starting trajectory"
+        f"the answer is {what}"
     )
-    return ILPOutcome("numerical_failure", message, start, start, list(records), dict(ilp.timing))
+    return ILPOutcome("numerical_failure", message, best, start, list(records), dict(ilp.timing))
 
 
 def solve(
@@ -246,7 +251,13 @@ def solve(
     problems = boundary_state_problems(task)
     if problems:
         return _boundary_result(task, guess, dynamics, problems, clock)
-    before = payload_along(dynamics, guess, task.actuators, tolerance=settings.violation_tolerance)
+    before = payload_along(
+        dynamics,
+        guess,
+        task.actuators,
+        tolerance=settings.violation_tolerance,
+        midpoints=settings.midpoint_limits,
+    )
 
     records: list[IterationRecord] = []
     user_errors: list[BaseException] = []
