@@ -183,8 +183,29 @@ def machine() -> str:
         load = "load average unknown"
     return (
         f"{platform.machine()}, {os.cpu_count()} CPUs, {load}; Python "
-        f"{platform.python_version()}, numpy {np.__version__}, loadcap {loadcap.__version__}"
+        f"{platform.python_version()}, numpy {np.__version__}, loadcap {loadcap.__version__} "
+        f"at {source_state()}"
     )
+
+
+def source_state() -> str:
+    """The commit of the code that ran, and whether ``loadcap/`` differed from it."""
+    import subprocess
+
+    def git(*args: str) -> str:
+        return subprocess.run(
+            ["git", *args], cwd=ROOT, capture_output=True, text=True, check=True
+        ).stdout.rstrip("\n")
+
+    try:
+        commit = git("rev-parse", "--short", "HEAD")
+        dirty = git("status", "--porcelain", "--", "loadcap")
+    except (OSError, subprocess.CalledProcessError):
+        return "an unknown commit"
+    if not dirty:
+        return f"commit {commit}"
+    files = ", ".join(line[3:] for line in dirty.splitlines())
+    return f"commit {commit} with uncommitted changes to {files}"
 
 
 def fmt_g(digits: int = 3) -> Callable[[object], str]:

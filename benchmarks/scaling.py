@@ -92,9 +92,9 @@ def _peak_rss_mb() -> float:
 def timed_solve(task: loadcap.Task, overrides: dict) -> dict:
     """One :func:`loadcap.solve`, timed; its row of the table (times, LPs, split)."""
     gc.collect()
-    clock = time.perf_counter()
+    clock, cpu = time.perf_counter(), time.process_time()
     result = loadcap.solve(task, **overrides)
-    elapsed = time.perf_counter() - clock
+    elapsed, cpu = time.perf_counter() - clock, time.process_time() - cpu
     timing = result.timing_s
     lps = max(result.iterations, 1)
     loop = timing.get("loop", sum(timing.get(k, 0.0) for k in SPLIT[:4]))
@@ -107,6 +107,7 @@ def timed_solve(task: loadcap.Task, overrides: dict) -> dict:
         "per_iteration_ms": 1e3 * loop / lps,
         "lp_per_iteration_ms": 1e3 * timing.get("lp", 0.0) / lps,
         "total_s": elapsed,
+        "cpu_s": cpu,
     }
     row.update({f"{k}_s": timing.get(k) for k in SPLIT})
     return row
@@ -177,6 +178,7 @@ def _columns(first: list[Column]) -> list[Column]:
         Column("payload (kg)", "payload_kg", "{:.3f}"),
         Column("time / iteration (ms)", "per_iteration_ms", "{:.1f}"),
         Column("total (s)", "total_s", "{:.2f}"),
+        Column("CPU (s)", "cpu_s", "{:.2f}"),
         Column("linearisation (s)", "linearisation_s", "{:.3f}"),
         Column("assembly (s)", "assembly_s", "{:.3f}"),
         Column("LP (s)", "lp_s", "{:.3f}"),
@@ -247,7 +249,9 @@ def main(argv: Sequence[str] | None = None) -> tuple[list[dict], list[dict]]:
     where = "this process (--quick)" if args.quick else "a fresh process"
     report.add()
     report.add(
-        f"Times: fastest of up to {repeats} run(s) (up to {REPEAT_BUDGET_S:g} s per point). "
+        f"Times: wall clock, fastest of up to {repeats} run(s) (up to {REPEAT_BUDGET_S:g} s "
+        "per point); CPU: the process's CPU time of that run (less sensitive to other load "
+        "on the machine). "
         f"Memory, each point in {where}: tracemalloc peak of one solve (Python and numpy "
         "allocations only), and the peak resident set of one solve above that of the warm "
         f"process (~{node_rows[0]['rss_base_mb']:.0f} MB after imports and a warm-up solve), "
