@@ -162,4 +162,4 @@ def payload_along(
     q, v, a = points.states(trajectory)
     tau_robot, w = dynamics.split(q, v, a)
     g, s = row_coefficients(actuators, tau_robot, w, v)
-    return carried_payload(g, s, range_violation(dynamics.robot, trajectory.q), tolerance)
+    return carried_payload(g, s, range_violation(dynamics.robot, q), tolerance)

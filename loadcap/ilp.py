@@ -191,7 +191,7 @@ class PayloadILP:
         carried = carried_payload(
             g,
             s,
-            range_violation(self.dynamics.robot, trajectory.q),
+            range_violation(self.dynamics.robot, q),
             self.settings.violation_tolerance,
         )
         mass = carried.payload_kg if np.isfinite(carried.payload_kg) else 0.0

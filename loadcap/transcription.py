@@ -330,6 +330,38 @@ def actuator_rows(
     return G, (1.0 - use).reshape(-1), use
 
 
+def midpoint_range_rows(
+    layout: Layout, trajectory: Trajectory, points: CheckPoints, boundary: Boundary
+) -> tuple[sp.csr_matrix, np.ndarray]:
+    """Joint ranges at the check points beyond the nodes (the nodes' ranges are bounds):
+    ``lower <= q_c + dq_c <= upper`` with ``dq_c`` the position stencil, for the joints
+    whose range is finite."""
+    K = layout.nodes
+    q_c = points.states(trajectory)[0][K:]  # (C - K, n)
+    finite = np.flatnonzero(np.isfinite(boundary.lower) & np.isfinite(boundary.upper))
+    M = points.count - K
+    if finite.size == 0 or M == 0:
+        return sp.csr_matrix((0, layout.size)), np.zeros(0)
+    column_of = {"q": layout.q, "v": layout.v, "a": layout.a}
+    row = np.arange(M * finite.size).reshape(M, finite.size)
+    rows, cols, vals = [], [], []
+    for src, idx, weight in points.stencil["q"]:
+        node = idx[K:]
+        w = weight[K:]
+        rows.append(row.reshape(-1))
+        cols.append(column_of[src](node[:, None], finite[None, :]).reshape(-1))
+        vals.append(np.broadcast_to(w[:, None], (M, finite.size)).reshape(-1))
+    r, c, v = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+    keep = v != 0.0
+    upper_rows = sp.csr_matrix((v[keep], (r[keep], c[keep])), shape=(row.size, layout.size))
+    h_upper = (boundary.upper[finite][None, :] - q_c[:, finite]).reshape(-1)
+    h_lower = (q_c[:, finite] - boundary.lower[finite][None, :]).reshape(-1)
+    # an iterate a hair outside (round-off) must keep d = 0 feasible
+    return sp.vstack([upper_rows, -upper_rows], format="csr"), np.maximum(
+        np.concatenate([h_upper, h_lower]), 0.0
+    )
+
+
 def torque_rows(layout: Layout, lin: Linearisation, points: CheckPoints) -> sp.csr_matrix:
     """Equality rows ``dtau_c - D_c . d(state_c) - w_c dm = 0`` tying the torque columns to
     the linearised inverse dynamics at every check point (C n rows)."""
@@ -441,6 +473,10 @@ def build_lp(
                 vals = np.concatenate([np.full(n, sign), -np.ones(n)])
                 G_parts.append(sp.csr_matrix((vals, (rows, cols)), shape=(n, layout.size)))
                 h_parts.append(-sign * (value - target))
+    if points.count > K:
+        G_range, h_range = midpoint_range_rows(layout, trajectory, points, boundary)
+        G_parts.append(G_range)
+        h_parts.append(h_range)
     if layout.damped:
         j = np.arange(layout.block)
         a_cols = 1 + 2 * layout.block + j

@@ -34,6 +34,10 @@ from .dynamics.pinocchio_ import PinocchioDynamics
 from .settings import SolverSettings
 from .trajectory import Trajectory
 
+#: largest excursion outside a joint range between the check points, as a fraction of the
+#: narrowest joint range
+RANGE_TOLERANCE = 1e-4
+
 
 def torque_scale(actuators: ActuatorModel) -> np.ndarray:
     """Torque limit per joint ``(n,)`` (the largest ``|tau|`` any row allows at rest)."""
@@ -268,8 +272,16 @@ def verify(
             f"({worst['joint']}, {worst['limit']}, t = {worst['t_s']:.4g} s; tolerance "
             f"{100 * settings.dense_tolerance:.3g} %): use more nodes"
         )
-    if excursion > 1e-6:
-        reasons.append(f"a joint leaves its range between nodes by {excursion:.3g}")
+    # the ranges hold exactly at the nodes and midpoints; between them the interpolated
+    # position may bulge out by a second-order amount
+    span = dynamics.robot.limits.upper - dynamics.robot.limits.lower
+    finite_span = span[np.isfinite(span)]
+    range_tolerance = RANGE_TOLERANCE * (float(finite_span.min()) if finite_span.size else 1.0)
+    if excursion > range_tolerance:
+        reasons.append(
+            f"a joint leaves its range between nodes by {excursion:.3g} (tolerance "
+            f"{range_tolerance:.3g}, {100 * RANGE_TOLERANCE:.2g} % of the narrowest range)"
+        )
     verification = Verification(
         correction_max=correction,
         correction_rl_max=correction_rl,

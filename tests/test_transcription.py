@@ -283,3 +283,25 @@ def test_torque_columns_give_the_same_lp(seed):
         assert outcome.found
         objectives.append(outcome.objective)
     assert objectives[0] == pytest.approx(objectives[1], rel=1e-7)
+
+
+def test_midpoint_range_rows_are_the_interpolated_ranges(seed):
+    """The ranges at the midpoints: linear in the step, exact against the interpolation."""
+    from loadcap.trajectory import check_points
+    from loadcap.transcription import midpoint_range_rows
+
+    task, _ = seed
+    traj = quintic(task.start, task.goal, task.duration, K)
+    points = check_points(K, task.duration, "trapezoid", midpoints=True)
+    layout = Layout(K, 3, checks=points.count)
+    G, h = midpoint_range_rows(layout, traj, points, boundary_of(task))
+    assert G.shape == (2 * (K - 1) * 3, layout.size)  # every joint of the seed arm has a range
+    rng = np.random.default_rng(5)
+    lo, hi = task.robot.limits.lower, task.robot.limits.upper
+    for _ in range(20):
+        d = 0.3 * rng.normal(size=layout.size)
+        _, dq, dv, da = layout.unpack_step(d)
+        moved = loadcap.Trajectory(traj.t, traj.q + dq, traj.v + dv, traj.a + da)
+        q_mid = points.states(moved)[0][K:]
+        inside = bool(np.all(q_mid >= lo - 1e-12) and np.all(q_mid <= hi + 1e-12))
+        assert inside == bool(np.all(G @ d <= h + 1e-12))
