@@ -195,3 +195,14 @@ def test_history_is_monotone_in_accepted_payload(seed_results):
     accepted = [h["payload_kg"] for h in history if h["accepted"]]
     assert all(b >= a - 1e-6 * a for a, b in zip(accepted, accepted[1:], strict=False))
     assert math.isfinite(accepted[-1])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_shipped_tasks_converge_from_the_default_start(name):
+    """UR5 and Panda need ~200-230 LPs (minutes): behind the slow marker."""
+    task = loadcap.load_task(ROOT / "robots" / f"{name}.toml")
+    result = loadcap.solve(task)
+    assert result.status == "converged", result.message
+    assert result.payload_kg > 2 * result.payload_before_kg > 0
+    assert result.verification["node_use_max"] <= 1 + 1e-6
