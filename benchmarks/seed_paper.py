@@ -278,6 +278,20 @@ def main(argv: Sequence[str] | None = None) -> list[dict]:
             "; differences between grids smaller than that are the stopping rule's, not the grid's"
         )
     report.add(sentence + ".")
+    if len(tight_rows) >= 2:
+        ks = [r["nodes"] for r in tight_rows]
+        ps = [r["tight_payload_kg"] for r in tight_rows]
+        deltas = [b - a for a, b in zip(ps[:-1], ps[1:], strict=True)]
+        steps = zip(ks[:-1], ks[1:], deltas, strict=True)
+        text = "; ".join(f"{a}->{b}: {d:+.3f} kg" for a, b, d in steps)
+        monotone = all(d >= 0 for d in deltas) or all(d <= 0 for d in deltas)
+        rate = _order(ks[1:], [abs(d) for d in deltas]) if len(deltas) >= 2 else math.nan
+        report.add(
+            f"- With the tight stop the payload changes between successive grids by {text}"
+            + (f" (|change| ~ nodes^-{rate:.2f})" if math.isfinite(rate) else "")
+            + ("" if monotone else ", not monotone")
+            + "."
+        )
     failed = [r for r in tight_rows if r["tight_status"] != "converged"]
     for r in failed:
         report.add(f"- tight stop, {r['nodes']} nodes: {r['tight_status']}: {r['tight_message']}")
