@@ -17,19 +17,33 @@ Subcommands
     The example-robot-data names ``--robot`` and ``[robot] name`` accept.
 ``loadcap show TASK.toml``
     The robot (joints, kinds, limits) and the task as loadcap read it.
+``loadcap sweep duration|com-offset|goals TASK.toml [options]``
+    A family of solves in parallel (:mod:`loadcap.sweeps`)::
+
+        loadcap sweep duration TASK.toml --from 0.4 --to 2.0 --steps 17 [--payload KG]
+        loadcap sweep com-offset TASK.toml --axis z --axis x --max 0.3 --steps 13
+        loadcap sweep goals TASK.toml --grid x=0.3:0.6:7 --grid y=-0.2:0.2:5
+
+    The table on stdout (``--out FILE.csv`` writes it as points finish; ``--resume``
+    continues it), progress on stderr, the figure with ``--plot DIR``; a process pool by
+    default, ``--workers N``, ``--dask-local N`` or ``--scheduler tcp://host:8786``.
 
 Exit status
 -----------
 ===  ==========================================================================
-0    ``solve``: status ``converged`` (verified); other subcommands: done
+0    ``solve``: status ``converged`` (verified); ``sweep``: every point converged;
+     other subcommands: done
 1    ``solve``: a result that is not a success (``infeasible``, ``unverified``,
      ``max_iterations``, ``time_limit``, ``stalled``, ``lp_failure``,
      ``interrupted``); the summary is printed and ``--out`` written all the same.
+     ``sweep``: some point did not converge (its row says why); the table is printed
+     and ``--out`` written all the same.
      ``plot``: plotting is not available (``loadcap.plots`` or matplotlib missing)
 2    bad input: one line ``loadcap: error: <message>`` on stderr
 3    a bug in loadcap: one line ``loadcap: internal error: ...`` (set
      ``LOADCAP_DEBUG=1`` for the traceback)
-130  Ctrl-C before any result existed (nothing to write)
+130  Ctrl-C before any result existed (nothing to write); ``sweep``: Ctrl-C (the
+     finished points are in ``--out``)
 ===  ==========================================================================
 """
 
@@ -444,6 +458,187 @@ def cmd_show(args) -> int:
 
 
 # --------------------------------------------------------------------------------------
+# loadcap sweep
+# --------------------------------------------------------------------------------------
+
+
+def parse_range(text: str, option: str) -> tuple[float, float, int]:
+    """``"0.3:0.6:7"`` -> ``(0.3, 0.6, 7)``: from, to (inclusive) and number of points."""
+    parts = str(text).split(":")
+    if len(parts) != 3:
+        raise InputError(f"{option}: expected FROM:TO:STEPS (e.g. 0.3:0.6:7), got {text!r}")
+    low, high = (parse_vector(p, option)[0] for p in parts[:2])
+    return low, high, _steps(parts[2], option)
+
+
+def _steps(text, option: str) -> int:
+    try:
+        steps = int(str(text).strip())
+    except ValueError:
+        raise InputError(f"{option}: the number of steps {text!r} is not an integer") from None
+    if steps < 1:
+        raise InputError(f"{option}: the number of steps must be at least 1, got {steps}")
+    return steps
+
+
+def _values(low: float, high: float, steps: int, option: str) -> np.ndarray:
+    if steps > 1 and not low < high:
+        raise InputError(f"{option}: FROM ({low:g}) must be below TO ({high:g})")
+    return np.linspace(low, high, steps) if steps > 1 else np.array([low])
+
+
+def parse_goal_grid(items: Sequence[str], robot) -> dict[str, np.ndarray]:
+    """``["x=0.3:0.6:7", "y=-0.2:0.2:5"]`` -> ``{"x": [...], "y": [...]}`` (m); a joint name
+    takes degrees (metres for a prismatic joint), returned in rad (m)."""
+    grid: dict[str, np.ndarray] = {}
+    for item in items:
+        name, sep, spec = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise InputError(f"--grid: expected NAME=FROM:TO:STEPS, got {item!r}")
+        if name in grid:
+            raise InputError(f"--grid: {name!r} is given twice")
+        low, high, steps = parse_range(spec, f"--grid {name}")
+        values = _values(low, high, steps, f"--grid {name}")
+        if name not in ("x", "y", "z"):
+            if name not in robot.joint_names:
+                raise InputError(
+                    f"--grid: {name!r} is neither x, y, z (m) nor a joint of {robot.name!r} "
+                    f"({', '.join(robot.joint_names)}; degrees)"
+                )
+            if robot.joint_kinds[robot.joint_names.index(name)] != "prismatic":
+                values = np.radians(values)
+        grid[name] = values
+    kinds = {name in ("x", "y", "z") for name in grid}
+    if len(kinds) > 1:
+        raise InputError("--grid: give Cartesian axes (x, y, z) or joints, not both")
+    return grid
+
+
+def _sweep_task(args):
+    from .lp import check_solver
+    from .task import load_task
+
+    if not Path(args.task).exists() and Path(args.task).suffix.lower() != ".toml":
+        raise InputError(f"task file {args.task!r} does not exist")
+    task = load_task(args.task)
+    overrides = {
+        key: value
+        for key, value in (
+            ("nodes", args.nodes),
+            ("scheme", args.scheme),
+            ("terminal", args.terminal),
+            ("lp_solver", args.solver),
+            ("max_iterations", args.max_iterations),
+            ("time_limit_s", args.time_limit),
+        )
+        if value is not None
+    }
+    if getattr(args, "duration", None) is not None:
+        _check_duration(args.duration)
+        overrides["duration"] = args.duration
+    if overrides:
+        task = task.with_settings(**overrides)
+    check_solver(task.settings.lp_solver)
+    return task
+
+
+@contextlib.contextmanager
+def _sweep_executor(args):
+    """The executor of the options: a Dask client, or None (the runner's process pool)."""
+    if args.scheduler is not None:
+        from .sweeps.dask_ import connect
+
+        with connect(args.scheduler) as client:
+            yield client
+    elif args.dask_local is not None:
+        from .sweeps.dask_ import local_cluster
+
+        with local_cluster(args.dask_local) as client:
+            yield client
+    else:
+        yield None
+
+
+def cmd_sweep(args) -> int:
+    from .sweeps import shortest_duration, sweep_com_offset, sweep_duration, sweep_goals
+
+    if args.out is not None:
+        out = Path(args.out)
+        if out.is_dir():
+            raise InputError(f"--out: {args.out!r} is a directory; give a file name (sweep.csv)")
+        parent = out.parent if str(out.parent) else Path(".")
+        if not parent.is_dir():
+            raise InputError(f"--out: directory {str(parent)!r} does not exist")
+        if out.exists() and not (args.resume or args.overwrite):
+            raise InputError(
+                f"--out: {args.out!r} exists; --resume continues it, --overwrite replaces it"
+            )
+    elif args.resume:
+        raise InputError("--resume needs --out FILE.csv (the table of the earlier run)")
+    _check_plot_dir(args.plot, "--plot")
+    for option, value in (("--workers", args.workers), ("--anchor-every", args.anchor_every)):
+        if value is not None and value < 1:
+            raise InputError(f"{option} must be a positive integer, got {value}")
+    task = _sweep_task(args)
+    run = {
+        "workers": args.workers,
+        "warm_start": not args.no_warm_start,
+        "anchor_every": args.anchor_every,
+        "out": args.out,
+        "resume": args.resume and args.out is not None and Path(args.out).exists(),
+        "progress": not args.quiet,
+    }
+    if args.kind == "duration":
+        if args.payload is not None and not (math.isfinite(args.payload) and args.payload >= 0):
+            raise InputError(f"--payload must be a number of kg >= 0, got {args.payload:g}")
+        values = _values(args.start, args.stop, _steps(args.steps, "--steps"), "--from/--to")
+        if values[0] <= 0:
+            raise InputError(f"--from: {values[0]:g} s is not a motion time (give seconds > 0)")
+        _check_duration(float(values[-1]))
+
+        def sweep(executor):
+            return sweep_duration(task, values, executor, **run)
+
+    elif args.kind == "com-offset":
+        values = _values(args.min, args.max, _steps(args.steps, "--steps"), "--min/--max")
+        axes = [a.strip() for item in args.axis or ["z"] for a in item.split(",") if a.strip()]
+
+        def sweep(executor):
+            return sweep_com_offset(task, axes, values, executor, **run)
+
+    else:
+        grid = parse_goal_grid(args.grid, task.robot)
+
+        def sweep(executor):
+            return sweep_goals(task, grid, executor, **run)
+
+    try:
+        with _sweep_executor(args) as executor:
+            table = sweep(executor)
+    except KeyboardInterrupt:
+        where = f"; finished points are in {args.out} (--resume continues)" if args.out else ""
+        _err(f"loadcap: interrupted{where}")
+        return EXIT_INTERRUPTED
+    print(table.to_text())
+    print(table.summary(), flush=True)
+    if args.out is not None and not args.quiet:
+        _err(f"table written to {args.out}")
+    if args.kind == "duration" and args.payload is not None:
+        found = shortest_duration(task, args.payload, table=table)
+        print(found.summary(), flush=True)
+    if args.plot is not None:
+        try:
+            paths = table.plot(args.plot)
+        except ImportError as exc:
+            _err(f"loadcap: plotting is not available ({exc}); no figures written")
+            return EXIT_NOT_SUCCESS
+        if not args.quiet:
+            _err(f"figures written: {', '.join(str(p) for p in paths)}")
+    return EXIT_OK if table.rows and not table.failures else EXIT_NOT_SUCCESS
+
+
+# --------------------------------------------------------------------------------------
 # the parser
 # --------------------------------------------------------------------------------------
 
@@ -522,6 +717,105 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("task", metavar="TASK.toml")
     p.set_defaults(func=cmd_show)
+
+    p = sub.add_parser(
+        "sweep",
+        help="a family of solves: payload against duration, centre-of-mass offset or goal",
+        description="Solve a task over a range of durations, payload centre-of-mass offsets "
+        "or goals, in parallel; a table (stdout, --out CSV) and a figure (--plot).",
+        allow_abbrev=False,
+    )
+    kinds = p.add_subparsers(dest="kind", metavar="KIND")
+    kinds.required = True
+
+    def sweep_options(k) -> None:
+        """The options every kind of sweep takes."""
+        k.add_argument("task", metavar="TASK.toml", help="task file")
+        g = k.add_argument_group("settings of every point (override the task file's)")
+        g.add_argument("--nodes", type=int, help=f"time points, 2 to {MAX_NODES}")
+        g.add_argument("--scheme", choices=SCHEMES)
+        g.add_argument("--terminal", choices=TERMINALS)
+        g.add_argument(
+            "--solver", metavar="NAME", help="LP back-end: clarabel (default), highs, ..."
+        )
+        g.add_argument("--max-iterations", type=int, metavar="N", help="largest number of LPs")
+        g.add_argument("--time-limit", type=float, metavar="S", help="wall-clock budget a point, s")
+        w = k.add_argument_group("where the points run (default: a process pool over the cores)")
+        where = w.add_mutually_exclusive_group()
+        where.add_argument("--workers", type=int, metavar="N", help="processes (1: this process)")
+        where.add_argument(
+            "--dask-local", type=int, metavar="N", help="a Dask LocalCluster of N worker processes"
+        )
+        where.add_argument(
+            "--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (tcp://host:8786)"
+        )
+        w.add_argument(
+            "--no-warm-start", action="store_true", help="solve every point from the quintic"
+        )
+        w.add_argument(
+            "--anchor-every",
+            type=int,
+            metavar="N",
+            help="one cold start every N points, neighbours warm-start from them (default 8 "
+            "along a line, 4 on a grid)",
+        )
+        o = k.add_argument_group("output")
+        o.add_argument("--out", metavar="FILE.csv", help="the table, written as points finish")
+        o.add_argument("--resume", action="store_true", help="keep the finished rows of --out")
+        o.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+        o.add_argument("--plot", metavar="DIR", help="write the figure (PNG) into DIR")
+        o.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+    k = kinds.add_parser(
+        "duration",
+        help="payload against motion time",
+        description="The largest payload for each motion time from --from to --to.",
+        allow_abbrev=False,
+    )
+    sweep_options(k)
+    k.add_argument(
+        "--from", dest="start", type=float, required=True, metavar="S", help="first duration, s"
+    )
+    k.add_argument(
+        "--to", dest="stop", type=float, required=True, metavar="S", help="last duration, s"
+    )
+    k.add_argument("--steps", required=True, metavar="N", help="number of durations")
+    k.add_argument(
+        "--payload", type=float, metavar="KG", help="also: the shortest time for this payload"
+    )
+    k = kinds.add_parser(
+        "com-offset",
+        help="payload against the payload's centre-of-mass offset (a load chart)",
+        description="The largest payload with its centre of mass at each offset from the "
+        "payload frame along --axis (payload-frame axes).",
+        allow_abbrev=False,
+    )
+    sweep_options(k)
+    k.add_argument(
+        "--axis", action="append", metavar="AXIS", help="x, y, z, -x, ... (repeatable; default z)"
+    )
+    k.add_argument("--min", type=float, default=0.0, metavar="M", help="first offset, m (0)")
+    k.add_argument("--max", type=float, required=True, metavar="M", help="last offset, m")
+    k.add_argument("--steps", required=True, metavar="N", help="number of offsets")
+    k.add_argument("--duration", type=float, metavar="S", help="motion time, s (the task's)")
+    k = kinds.add_parser(
+        "goals",
+        help="payload over a grid of goals (a workspace map)",
+        description="The largest payload for each goal of a grid: Cartesian positions of "
+        "the payload frame (x, y, z in m, world frame; reached by inverse kinematics from the "
+        "task's goal) or joint values (degrees; m for prismatic joints).",
+        allow_abbrev=False,
+    )
+    sweep_options(k)
+    k.add_argument(
+        "--grid",
+        action="append",
+        required=True,
+        metavar="NAME=FROM:TO:STEPS",
+        help="an axis of the grid: x, y, z (m) or a joint name (deg); repeatable",
+    )
+    k.add_argument("--duration", type=float, metavar="S", help="motion time, s (the task's)")
+    p.set_defaults(func=cmd_sweep)
     return parser
 
 
