@@ -14,11 +14,13 @@ from ._version import __version__
 from .actuators import ActuatorModel, BoxActuators, LinearTorqueSpeed, actuators_from_dict
 from .capacity import CarriedPayload, payload_along
 from .errors import FrameNotFound, InputError, LimitError, LoadcapError, ModelError, SolverError
+from .feasibility import boundary_state_problems, is_feasible, shortest_feasible_duration
 from .payload import Payload
 from .result import PayloadResult
 from .robot import JointLimits, Robot, load_robot
 from .settings import SolverSettings
 from .solve import solve
+from .sweeps import SweepTable, shortest_duration, sweep_com_offset, sweep_duration, sweep_goals
 from .task import Task, load_task, make_task, task_from_dict
 from .trajectory import Trajectory, quintic
 
@@ -38,15 +40,23 @@ __all__ = [
     "Robot",
     "SolverError",
     "SolverSettings",
+    "SweepTable",
     "Task",
     "Trajectory",
     "__version__",
     "actuators_from_dict",
+    "boundary_state_problems",
+    "is_feasible",
     "load_robot",
     "load_task",
     "make_task",
     "payload_along",
     "quintic",
+    "shortest_duration",
+    "shortest_feasible_duration",
     "solve",
+    "sweep_com_offset",
+    "sweep_duration",
+    "sweep_goals",
     "task_from_dict",
 ]

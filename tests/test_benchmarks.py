@@ -133,3 +133,21 @@ def test_scaling_memory_probe_in_a_fresh_process():
     probe = module.probe_in_subprocess(module.SEED_TASK, {"nodes": 5, "max_iterations": 1})
     assert probe["tracemalloc_mb"] > 0
     assert probe["rss_growth_mb"] >= 0 and probe["rss_base_mb"] > 0
+
+
+def test_sweep_quick(tmp_path, capsys):
+    """benchmarks/sweep.py --quick: serial, pool and Dask rows of the seed sweeps agree."""
+    module = load_script("sweep")
+    assert module.main(["--quick", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    tables = markdown_tables(out)
+    assert tables, out
+    headers, rows = tables[0]
+    for header in ("sweep", "run", "wall (s)", "speed-up", "LPs"):
+        assert header in headers
+    runs = {row[headers.index("run")] for row in rows}
+    assert {"serial", "pool", "dask"} <= runs
+    if "max |payload - serial| (kg)" in headers:
+        differences = [row[headers.index("max |payload - serial| (kg)")] for row in rows]
+        assert all(d in ("0", "-") or float(d) < 1e-9 for d in differences)
+    assert "Regenerate with:" in out
