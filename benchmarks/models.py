@@ -46,25 +46,13 @@ import loadcap  # noqa: E402
 from loadcap.dynamics.pinocchio_ import Linearisation, PinocchioDynamics  # noqa: E402
 from loadcap.dynamics.rodrigues_lagrange import RodriguesLagrangeModel  # noqa: E402
 from loadcap.ilp import PayloadILP  # noqa: E402
+from loadcap.solve import hand_model  # noqa: E402
 from loadcap.transcription import Boundary  # noqa: E402
 
 ROBOTS = (("seed (3)", SEED_TASK), ("UR5 (6)", UR5_TASK), ("Panda (7)", PANDA_TASK))
 QUANTITIES = ("M", "bias", "gravity", "ID")
 PAYLOAD_KG = 3.0
 SEED = 20130101
-
-
-def hand_model(task: loadcap.Task) -> RodriguesLagrangeModel:
-    """The Rodrigues-Lagrange model of the task's arm and payload shape (read from the URDF)."""
-    robot = task.robot
-    return RodriguesLagrangeModel.from_urdf(
-        robot.urdf_path,
-        payload_frame=robot.payload_frame,
-        payload_com=task.payload.com_offset,
-        payload_unit_inertia=task.payload.unit_inertia,
-        locked_joints=robot.locked_joints or None,
-        gravity=tuple(robot.model.gravity.linear),
-    )
 
 
 class RodriguesLagrangeDynamics:

@@ -19,7 +19,7 @@ from .actuators import ActuatorModel
 from .dynamics.pinocchio_ import PinocchioDynamics
 from .payload import Payload
 from .robot import Robot
-from .trajectory import Trajectory, check_points
+from .trajectory import CheckPoints, Trajectory, check_points
 
 #: rows whose mass coefficient is below this (use per kg) are treated as mass-independent
 _TINY = 1e-14
@@ -159,7 +159,19 @@ def payload_along(
     """
     dynamics = robot if isinstance(robot, PinocchioDynamics) else PinocchioDynamics(robot, payload)
     points = check_points(trajectory.nodes, trajectory.duration, trajectory.scheme, midpoints)
+    return carried_at(dynamics, actuators, points, trajectory, tolerance)[0]
+
+
+def carried_at(
+    dynamics: PinocchioDynamics,
+    actuators: ActuatorModel,
+    points: CheckPoints,
+    trajectory: Trajectory,
+    tolerance: float = 0.0,
+) -> tuple[CarriedPayload, np.ndarray, np.ndarray]:
+    """What ``trajectory`` carries with its limits checked at ``points``, and the two torque
+    parts there: ``(carried, tau_robot, w)``, the arrays ``(C, n)``."""
     q, v, a = points.states(trajectory)
     tau_robot, w = dynamics.split(q, v, a)
     g, s = row_coefficients(actuators, tau_robot, w, v)
-    return carried_payload(g, s, range_violation(dynamics.robot, q), tolerance)
+    return carried_payload(g, s, range_violation(dynamics.robot, q), tolerance), tau_robot, w

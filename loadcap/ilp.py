@@ -54,7 +54,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from .actuators import ActuatorModel
-from .capacity import CarriedPayload, carried_payload, range_violation, row_coefficients
+from .capacity import CarriedPayload, carried_at
 from .dynamics.pinocchio_ import Linearisation, PinocchioDynamics
 from .lp import solve_lp
 from .settings import SolverSettings
@@ -185,13 +185,11 @@ class PayloadILP:
     def evaluate(self, trajectory: Trajectory, tau_lp=None, payload_lp=math.nan) -> Iterate:
         """The iterate of ``trajectory``: its payload in closed form (payload_along)."""
         t0 = time.perf_counter()
-        q, v, a = self.points_of(trajectory).states(trajectory)
-        tau_robot, w = self.dynamics.split(q, v, a)
-        g, s = row_coefficients(self.actuators, tau_robot, w, v)
-        carried = carried_payload(
-            g,
-            s,
-            range_violation(self.dynamics.robot, q),
+        carried, tau_robot, w = carried_at(
+            self.dynamics,
+            self.actuators,
+            self.points_of(trajectory),
+            trajectory,
             self.settings.violation_tolerance,
         )
         mass = carried.payload_kg if np.isfinite(carried.payload_kg) else 0.0

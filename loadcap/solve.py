@@ -47,20 +47,26 @@ from .transcription import Boundary
 from .verify import verify
 
 
-def hand_model_for(task: Task):
-    """The Rodrigues-Lagrange model of the task's robot and payload, or None (with why)."""
+def hand_model(task: Task):
+    """The Rodrigues-Lagrange model of the task's robot and payload shape, read from the
+    URDF (independent of Pinocchio; raises a :class:`LoadcapError` when it cannot)."""
     from .dynamics.rodrigues_lagrange import RodriguesLagrangeModel
 
     robot = task.robot
+    return RodriguesLagrangeModel.from_urdf(
+        robot.urdf_path,
+        payload_frame=robot.payload_frame,
+        payload_com=task.payload.com_offset,
+        payload_unit_inertia=task.payload.unit_inertia,
+        locked_joints=robot.locked_joints or None,
+        gravity=tuple(robot.model.gravity.linear),
+    )
+
+
+def hand_model_for(task: Task):
+    """:func:`hand_model`, or None with the reason it could not be built."""
     try:
-        return RodriguesLagrangeModel.from_urdf(
-            robot.urdf_path,
-            payload_frame=robot.payload_frame,
-            payload_com=task.payload.com_offset,
-            payload_unit_inertia=task.payload.unit_inertia,
-            locked_joints=robot.locked_joints or None,
-            gravity=tuple(robot.model.gravity.linear),
-        ), ""
+        return hand_model(task), ""
     except LoadcapError as exc:
         return None, str(exc)
 
