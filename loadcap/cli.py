@@ -35,7 +35,8 @@ Exit status
      other subcommands: done
 1    ``solve``: a result that is not a success (``infeasible``, ``unverified``,
      ``max_iterations``, ``time_limit``, ``stalled``, ``lp_failure``,
-     ``interrupted``); the summary is printed and ``--out`` written all the same.
+     ``numerical_failure``, ``interrupted``); the summary is printed and ``--out``
+     written all the same.
      ``sweep``: some point did not converge (its row says why); the table is printed
      and ``--out`` written all the same.
      ``plot``: plotting is not available (``loadcap.plots`` or matplotlib missing)

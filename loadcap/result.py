@@ -18,7 +18,9 @@ per degree of freedom, angles for continuous joints; non-finite numbers are ``nu
 ``iterates``              accepted iterates: iteration, ``payload_kg``, ``tau`` (for plots)
 ``verification``          the three checks of :mod:`loadcap.verify`
 ``timing_s``              seconds: ``linearisation``, ``assembly``, ``lp``, ``evaluation``,
-                          ``verification``, ``total``
+                          ``loop`` (the whole iteration), ``verification``, ``total``, and
+                          ``duration_search`` when an infeasible run searched the shortest
+                          feasible duration
 ``task``                  the task, as :meth:`loadcap.task.Task.to_dict` gives it
 ``joint_names``, ``version``
 """

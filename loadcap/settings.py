@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, fields
 
-from .errors import InputError
+from .errors import InputError, SolverError
 
 SCHEMES = ("trapezoid", "euler")
 TERMINALS = ("hard", "soft")
@@ -188,6 +188,14 @@ class SolverSettings:
             raise InputError(f"dense_factor must be a positive integer, got {self.dense_factor!r}")
         if not isinstance(self.lp_solver, str) or not self.lp_solver:
             raise InputError(f"lp_solver must be a back-end name, got {self.lp_solver!r}")
+        from .lp import available_lp_solvers  # qpsolvers lists what is installed
+
+        known = available_lp_solvers()
+        if self.lp_solver not in known:
+            raise SolverError(
+                f"lp_solver {self.lp_solver!r} is not an installed LP back-end; installed: "
+                f"{', '.join(known)}"
+            )
 
     def replace(self, **overrides) -> SolverSettings:
         """A copy with some settings changed (unknown names are an :class:`InputError`)."""

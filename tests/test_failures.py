@@ -704,11 +704,9 @@ def test_solve_overrides_are_checked_before_any_lp(seed_task, monkeypatch, case)
         assert fragment in str(info.value), (fragment, str(info.value))
 
 
-def test_unknown_back_end_in_a_task_file_is_refused_at_solve(monkeypatch):
-    task = loadcap.task_from_dict(seed_dict(solver={"lp_solver": "gurobo"}))
-    forbid_lps(monkeypatch)
-    with pytest.raises(SolverError, match="'gurobo'"):
-        loadcap.solve(task)
+def test_unknown_back_end_in_a_task_file_is_refused_at_load():
+    with pytest.raises(SolverError, match="'gurobo'.*installed: clarabel"):
+        loadcap.task_from_dict(seed_dict(solver={"lp_solver": "gurobo"}))
 
 
 def test_initial_trajectory_that_does_not_fit(seed_task):
