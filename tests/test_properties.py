@@ -45,8 +45,9 @@ MAX_LPS = 40
 #: default 0.01 % the successive LPs crawl on random chains for hundreds of LPs; the
 #: property is about honest statuses, not about the last 0.1 %
 CHAIN_IMPROVEMENT = 1e-3
-#: slack on the joint ranges between nodes (rad, m), as the solver's own check
-RANGE_TOLERANCE = 1e-6
+#: slack on the joint ranges between the check points, as a fraction of the narrowest
+#: range: the tolerance the solver's verification states (loadcap.verify.RANGE_TOLERANCE)
+RANGE_TOLERANCE = 1e-4
 #: round-off allowed on top of the node tolerance
 ROUND_OFF = 1e-9
 
@@ -171,7 +172,9 @@ def independent_check(task: loadcap.Task, result: loadcap.PayloadResult, dense: 
             f"joint {i} at t = {td[k]:.4g} s uses {use[k, i]:.5f} of its limit"
         )
         excursion = max(0.0, float(np.max(lower - qd)), float(np.max(qd - upper)))
-        assert excursion <= RANGE_TOLERANCE, excursion
+        span = upper - lower
+        narrowest = float(span[np.isfinite(span)].min()) if np.isfinite(span).any() else 1.0
+        assert excursion <= RANGE_TOLERANCE * narrowest, excursion
     return figures
 
 
