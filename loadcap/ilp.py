@@ -105,7 +105,34 @@ class Iterate:
 
 @dataclass
 class IterationRecord:
-    """One LP of the iteration (history entry)."""
+    """One LP of the iteration (history entry).
+
+    Attributes
+    ----------
+    iteration : int
+        LP number, from 1.
+    phase : {"payload", "restore"}
+        The phase the LP belonged to.
+    payload_kg : float
+        Payload of the current iterate *after* the decision on this LP's step (kg).
+    predicted, actual : float
+        Gain of the merit the LP model predicted and the trial achieved (kg in the payload
+        phase; mean limit excess in restoration); NaN for a failed LP.
+    ratio : float
+        ``actual / predicted``.
+    accepted : bool
+        Whether the trial became the current iterate.
+    trust_radius : float
+        The radius *after* its update on this LP (for a failed LP: the radius it used).
+    step : float
+        Scaled size (inf-norm) of the LP's step.
+    violation : float
+        Largest limit excess of the trial (payload phase) or its mean excess (restoration).
+    lp_status : str
+        The back-end's words.
+    lp_time_s : float
+        Back-end time, s.
+    """
 
     iteration: int
     phase: str
