@@ -212,14 +212,7 @@ def payload_run(task: loadcap.Task, dynamics, label: str) -> dict:
     """PayloadILP with ``dynamics``, started from the quintic, as :func:`loadcap.solve` does."""
     s = task.settings
     robot = task.robot
-    boundary = Boundary(
-        task.start,
-        task.start_velocity,
-        task.goal,
-        task.goal_velocity,
-        robot.limits.lower,
-        robot.limits.upper,
-    )
+    boundary = Boundary.of_task(task)
     guess = loadcap.quintic(
         task.start,
         task.goal,

@@ -147,6 +147,22 @@ def _angles(args, side: str, robot) -> np.ndarray:
     return np.where(rotary, np.radians(values), values)
 
 
+def _settings_overrides(args: argparse.Namespace) -> dict:
+    """The solver settings given on the command line (those left out keep the task's)."""
+    return {
+        key: value
+        for key, value in (
+            ("nodes", args.nodes),
+            ("scheme", args.scheme),
+            ("terminal", args.terminal),
+            ("lp_solver", args.solver),
+            ("max_iterations", args.max_iterations),
+            ("time_limit_s", args.time_limit),
+        )
+        if value is not None
+    }
+
+
 def _check_duration(value: float) -> None:
     from .task import MAX_DURATION_S
 
@@ -262,18 +278,7 @@ def task_of(args):
             raise InputError("give a task file, or --robot NAME / --urdf FILE (the quick form)")
         task = quick_task(args)
 
-    overrides = {
-        key: value
-        for key, value in (
-            ("nodes", args.nodes),
-            ("scheme", args.scheme),
-            ("terminal", args.terminal),
-            ("lp_solver", args.solver),
-            ("max_iterations", args.max_iterations),
-            ("time_limit_s", args.time_limit),
-        )
-        if value is not None
-    }
+    overrides = _settings_overrides(args)
     if args.task is not None and args.duration is not None:
         _check_duration(args.duration)
         overrides["duration"] = args.duration
@@ -523,18 +528,7 @@ def _sweep_task(args):
     if not Path(args.task).exists() and Path(args.task).suffix.lower() != ".toml":
         raise InputError(f"task file {args.task!r} does not exist")
     task = load_task(args.task)
-    overrides = {
-        key: value
-        for key, value in (
-            ("nodes", args.nodes),
-            ("scheme", args.scheme),
-            ("terminal", args.terminal),
-            ("lp_solver", args.solver),
-            ("max_iterations", args.max_iterations),
-            ("time_limit_s", args.time_limit),
-        )
-        if value is not None
-    }
+    overrides = _settings_overrides(args)
     if getattr(args, "duration", None) is not None:
         _check_duration(args.duration)
         overrides["duration"] = args.duration

@@ -217,14 +217,7 @@ def feasibility_test(
     )
     s = tk.settings
     dynamics = PinocchioDynamics(tk.robot, tk.payload)
-    boundary = Boundary(
-        tk.start,
-        tk.start_velocity,
-        tk.goal,
-        tk.goal_velocity,
-        tk.robot.limits.lower,
-        tk.robot.limits.upper,
-    )
+    boundary = Boundary.of_task(tk)
     guess = quintic(
         tk.start, tk.goal, duration, s.nodes, s.scheme, tk.start_velocity, tk.goal_velocity
     )

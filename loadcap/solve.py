@@ -245,14 +245,7 @@ def solve(
     check_solver(settings.lp_solver)
     robot = task.robot
     dynamics = PinocchioDynamics(robot, task.payload)
-    boundary = Boundary(
-        task.start,
-        task.start_velocity,
-        task.goal,
-        task.goal_velocity,
-        robot.limits.lower,
-        robot.limits.upper,
-    )
+    boundary = Boundary.of_task(task)
     guess = starting_trajectory(task, initial)
     problems = boundary_state_problems(task)
     if problems:

@@ -192,6 +192,19 @@ class Boundary:
     lower: np.ndarray
     upper: np.ndarray
 
+    @classmethod
+    def of_task(cls, task) -> Boundary:
+        """The boundary states of a :class:`~loadcap.task.Task` and its robot's ranges."""
+        limits = task.robot.limits
+        return cls(
+            task.start,
+            task.start_velocity,
+            task.goal,
+            task.goal_velocity,
+            limits.lower,
+            limits.upper,
+        )
+
 
 @dataclass
 class TrustRegion:
