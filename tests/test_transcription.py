@@ -305,3 +305,34 @@ def test_midpoint_range_rows_are_the_interpolated_ranges(seed):
         q_mid = points.states(moved)[0][K:]
         inside = bool(np.all(q_mid >= lo - 1e-12) and np.all(q_mid <= hi + 1e-12))
         assert inside == bool(np.all(G @ d <= h + 1e-12))
+
+
+def test_torque_rows_match_finite_differences(seed):
+    """The equality rows tying the torque columns to the state: dtau = D d + w dm."""
+    from loadcap.trajectory import check_points
+    from loadcap.transcription import torque_rows
+
+    task, dyn = seed
+    traj = quintic(task.start, task.goal, task.duration, K)
+    points = check_points(K, task.duration, "trapezoid", midpoints=True)
+    m0 = 12.0
+    lin = dyn.linearise(*points.states(traj), m0)
+    layout = Layout(K, 3, checks=points.count, torques=True)
+    A = torque_rows(layout, lin, points)
+    rng = np.random.default_rng(21)
+    d = rng.normal(size=layout.size)
+    sl = layout.slices()
+    dm, dq, dv, da = layout.unpack_step(d)
+    eps = 1e-6
+
+    def tau_at(s):
+        moved = loadcap.Trajectory(traj.t, traj.q + s * dq, traj.v + s * dv, traj.a + s * da)
+        return dyn.inverse_dynamics(*points.states(moved), m0 + s * dm)
+
+    fd = ((tau_at(eps) - tau_at(-eps)) / (2 * eps)).reshape(-1)
+    # A d = dtau - (D d + w dm): with dtau set to the finite difference the rows vanish
+    d[sl["tau"]] = fd
+    scale = max(1.0, np.abs(fd).max())
+    assert np.abs(A @ d).max() < 1e-6 * scale
+    d[sl["tau"]] = 0.0
+    assert np.abs(A @ d).max() > 1e-3 * scale
