@@ -213,15 +213,7 @@ def payload_run(task: loadcap.Task, dynamics, label: str) -> dict:
     s = task.settings
     robot = task.robot
     boundary = Boundary.of_task(task)
-    guess = loadcap.quintic(
-        task.start,
-        task.goal,
-        task.duration,
-        s.nodes,
-        s.scheme,
-        task.start_velocity,
-        task.goal_velocity,
-    )
+    guess = task.quintic()
     clock = time.perf_counter()
     outcome = PayloadILP(dynamics, task.actuators, boundary, s).run(guess)
     elapsed = time.perf_counter() - clock

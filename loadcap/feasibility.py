@@ -41,7 +41,6 @@ import numpy as np
 from .dynamics.pinocchio_ import PinocchioDynamics
 from .ilp import IterationRecord, PayloadILP
 from .task import MAX_DURATION_S, Task
-from .trajectory import quintic
 from .transcription import Boundary
 
 #: LPs allowed to one feasibility test (a feasible motion is usually shown in < 10)
@@ -218,9 +217,7 @@ def feasibility_test(
     s = tk.settings
     dynamics = PinocchioDynamics(tk.robot, tk.payload)
     boundary = Boundary.of_task(tk)
-    guess = quintic(
-        tk.start, tk.goal, duration, s.nodes, s.scheme, tk.start_velocity, tk.goal_velocity
-    )
+    guess = tk.quintic()
     watch, records = _stall_watch(STALL_WINDOW, STALL_DECREASE)
     ilp = PayloadILP(dynamics, tk.actuators, boundary, s, watch)
     try:

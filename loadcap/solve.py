@@ -42,7 +42,7 @@ from .ilp import ILPOutcome, IterationRecord, PayloadILP
 from .lp import check_solver
 from .result import STATUS_TEXT, PayloadResult
 from .task import Task
-from .trajectory import Trajectory, quintic, resample
+from .trajectory import Trajectory, resample
 from .transcription import Boundary
 from .verify import verify
 
@@ -75,15 +75,7 @@ def starting_trajectory(task: Task, initial: Trajectory | None = None) -> Trajec
     """The quintic guess, or a user trajectory resampled onto the task's nodes and scheme."""
     s = task.settings
     if initial is None:
-        return quintic(
-            task.start,
-            task.goal,
-            task.duration,
-            s.nodes,
-            s.scheme,
-            task.start_velocity,
-            task.goal_velocity,
-        )
+        return task.quintic()
     from .errors import InputError
 
     if initial.n != task.n:

@@ -54,6 +54,7 @@ from .errors import InputError
 from .payload import Payload
 from .robot import Robot, load_robot
 from .settings import SolverSettings
+from .trajectory import Trajectory, quintic
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -150,6 +151,20 @@ class Task:
     @property
     def n(self) -> int:
         return self.robot.nv
+
+    def quintic(self) -> Trajectory:
+        """The default starting guess: the smooth quintic from start to goal on the task's
+        nodes and scheme (see :func:`loadcap.trajectory.quintic`)."""
+        s = self.settings
+        return quintic(
+            self.start,
+            self.goal,
+            self.duration,
+            s.nodes,
+            s.scheme,
+            self.start_velocity,
+            self.goal_velocity,
+        )
 
     def with_settings(self, **overrides) -> Task:
         """A copy whose settings have some fields replaced."""
