@@ -27,7 +27,6 @@ import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from .actuators import ActuatorModel
 from .dynamics.pinocchio_ import PinocchioDynamics
@@ -149,6 +148,7 @@ def simulate(
     atol: float = 1e-10,
 ) -> dict:
     """Integrate the nonlinear dynamics under ``tau`` ``(K, n)`` from the start state."""
+    from scipy.integrate import solve_ivp  # imported here: slow to import, used only here
     t_nodes = trajectory.t
     n = trajectory.n
     h = trajectory.step
