@@ -1,0 +1,329 @@
+r"""Second derivatives of the inverse dynamics, for a second-order (SQP / SLQP) step.
+
+Pinocchio's Python bindings expose first-order RNEA derivatives only
+(``computeRNEADerivatives``); the second derivatives here are built from them, using the
+structure of the inverse dynamics to make most blocks exact:
+
+.. math::
+
+    \tau(q, v, a; m) = M(q) a + b(q, v) + g(q), \qquad b \text{ quadratic in } v,
+
+and the torques are affine in the payload mass, ``tau = tau_robot + m w``.
+
+For one check point with state ``x = (q, v, a)`` (``3n``) and multipliers ``lam`` (``n``),
+the Lagrangian term is ``L(x) = lam . tau(x; m)``.  Its Hessian blocks
+(``D_q, D_v`` are Pinocchio's ``dtau/dq, dtau/dv``; ``e_j`` the j-th unit vector):
+
+``a-a``
+    zero: ``tau`` is affine in ``a``.  Exact.
+``q-a``
+    ``d^2 L / dq_i da_j = d (M(q) lam)_j / dq_i``, i.e. ``H_aq = D_q(q, 0, lam)`` of the
+    model *without gravity* (RNEA at zero rate and acceleration ``lam`` is ``M(q) lam``).
+    Exact (to rounding).
+``v-v``
+    ``lam . b`` is a quadratic form in ``v``, ``lam . b = v^T B v / 2`` with ``B = H_vv``,
+    so ``lam^T D_v(q, v) = (B v)^T`` is linear in ``v`` and
+    ``B[j, :] = lam^T D_v(q, e_j, 0) = lam^T (D_v(q, v + s e_j) - D_v(q, v - s e_j)) / (2 s)``
+    for any ``s`` (the second form reuses the calls of the q-v block).  Exact.
+``q-v``
+    ``G(v) = lam^T D_q(q, v, 0)`` of the model without gravity is quadratic in ``v``, so
+    its central difference is exact (polarisation):
+    ``H_qv[:, j] = (G(v + s e_j) - G(v - s e_j)) / (2 s)``, ``s = max(1, |v|_inf)``.  Exact.
+``q-q``
+    central differences of the analytic gradient ``lam^T D_q(q, v, a)`` of the loaded model
+    (with gravity) in the joint coordinates ``theta``, stepping through
+    ``robot.configuration`` so continuous joints (``nq = 2``) work, step
+    :data:`Q_STEP` (rad or m); symmetrised.  Truncation ``O(h^2)`` and rounding
+    ``O(eps / h)``: about ``1e-10`` relative to the block's largest entry on the seed arm, a
+    UR5 and a Panda (measured in ``tests/test_second_order.py``, asserted at ``1e-8``).
+
+"Exact" means to rounding: the tests find ``1e-12`` relative to each block's scale.  The
+q-q block of the Lagrangian Hessian is a second derivative in ``theta`` of a function that
+Pinocchio computes on the configuration ``(cos theta, sin theta)`` of a continuous joint;
+every joint's group (SO(2) or R) is abelian, so the derivative along its tangent is the
+partial derivative in ``theta`` and the blocks are the Hessian in ``theta``.
+
+Cost per check point: ``4 n + 1`` calls of ``computeRNEADerivatives`` (``2 n`` for q-q,
+``2 n`` for q-v and v-v, one for q-a); :func:`payload_gradient` needs one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import scipy.sparse as sp
+
+from ..errors import InputError
+from ..trajectory import CheckPoints
+from .pinocchio_ import PinocchioDynamics, _as_nodes
+
+#: Step of the central differences of the q-q block, rad (m for prismatic joints).
+#: Truncation ``h^2 / 6 |d^3 L|`` and rounding ``eps |dL| / h`` balance near
+#: ``eps^(1/3) ~ 6e-6``; 1e-5 keeps both near 1e-10 of the block's scale.
+Q_STEP = 1e-5
+
+
+def _states(dynamics: PinocchioDynamics, q, v, a, lam=None):
+    """Validate ``(C, n)`` states (and multipliers) with one node count."""
+    n = dynamics.n
+    arrays = [
+        _as_nodes(q, n, "q (joint coordinates)"),
+        _as_nodes(v, n, "v (joint rates)"),
+        _as_nodes(a, n, "a (joint accelerations)"),
+    ]
+    if lam is not None:
+        arrays.append(_as_nodes(lam, n, "lam (multipliers of the torques)"))
+    counts = {x.shape[0] for x in arrays}
+    if len(counts) != 1:
+        shapes = ", ".join(str(x.shape) for x in arrays)
+        raise InputError(f"q, v, a, lam must have one row per check point each; got {shapes}")
+    return arrays
+
+
+def _without_gravity(model: pin.Model) -> pin.Model:
+    model = pin.Model(model)
+    model.gravity = pin.Motion.Zero()
+    return model
+
+
+def unit_payload_model(dynamics: PinocchioDynamics) -> pin.Model:
+    """The arm's kinematics with one kilogram of payload as its only mass.
+
+    RNEA is linear in the bodies' inertias, so the RNEA of this model is exactly the torque
+    per kilogram ``w(q, v, a)`` (gravity included) and its RNEA derivatives are ``dw/dx``.
+    """
+    robot = dynamics.robot
+    model = pin.Model(robot.model)
+    for j in range(len(model.inertias)):
+        model.inertias[j] = pin.Inertia.Zero()
+    model.inertias[robot.payload_joint_id] = robot.payload_placement.act(
+        dynamics.payload.inertia(1.0)
+    )
+    return model
+
+
+def _symmetric(m: np.ndarray) -> np.ndarray:
+    """Pinocchio fills the upper triangle of the mass matrix only."""
+    return np.triu(m) + np.triu(m, 1).T
+
+
+def lagrangian_hessian(
+    dynamics: PinocchioDynamics,
+    q: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    lam: np.ndarray,
+    payload_kg: float,
+) -> np.ndarray:
+    """Hessian of ``lam_c . tau(q_c, v_c, a_c; m)`` in the state, per check point.
+
+    Parameters
+    ----------
+    dynamics : PinocchioDynamics
+    q, v, a : (C, n) arrays
+        Joint coordinates ``theta`` (rad, m), rates (rad/s, m/s), accelerations
+        (rad/s^2, m/s^2) at C check points.
+    lam : (C, n) array
+        Multipliers of the torques, per N m (N) of joint torque (force).
+    payload_kg : float
+        Payload mass, kg: the loaded model, as in :meth:`PinocchioDynamics.linearise`.
+
+    Returns
+    -------
+    H : (C, 3n, 3n) array
+        Symmetric; rows and columns ordered ``(q, v, a)``, ``H[c, i, j] = d^2 L_c /
+        dx_i dx_j``, units ``[lam] N m / ([x_i] [x_j])``.  See the module docstring for each
+        block and its accuracy.
+    """
+    q, v, a, lam = _states(dynamics, q, v, a, lam)
+    C, n = q.shape
+    model = dynamics.loaded_model(float(payload_kg))
+    data = model.createData()
+    flat = _without_gravity(model)
+    flat_data = flat.createData()
+    cfg = dynamics.robot.configuration
+    derivatives = pin.computeRNEADerivatives
+    zero = np.zeros(n)
+    eye = np.eye(n)
+    H = np.zeros((C, 3 * n, 3 * n))
+    d_v = np.empty((2, n, 2, n, n))  # [sign, j, (D_q, D_v)]
+    d_q = np.empty((2, n, n, n))  # [sign, i]
+    for c in range(C):
+        theta, vc, ac, lc = q[c], v[c], a[c], lam[c]
+        qc = cfg(theta)
+        # q-a: D_q of RNEA(q, 0, lam) without gravity is d(M lam)/dq; [j, i] = H_aq[j, i]
+        d_flat = derivatives(flat, flat_data, qc, zero, lc)[0]
+        H[c, 2 * n :, :n] = d_flat
+        H[c, :n, 2 * n :] = d_flat.T
+        # q-v and v-v: polarisation in v (exact, the dynamics are quadratic in v)
+        s = max(1.0, float(np.abs(vc).max()))
+        for j in range(n):
+            for k, sign in enumerate((1.0, -1.0)):
+                dq, dv, _ = derivatives(flat, flat_data, qc, vc + sign * s * eye[j], zero)
+                d_v[k, j, 0] = dq  # pinocchio returns views of its data: copy
+                d_v[k, j, 1] = dv
+        # g[k, j, 0, i] = (lam^T D_q(v +- s e_j))_i, g[k, j, 1, i] = (lam^T D_v(...))_i
+        g = lc @ d_v
+        hqv = (g[0, :, 0] - g[1, :, 0]).T / (2 * s)
+        hvv = (g[0, :, 1] - g[1, :, 1]) / (2 * s)
+        H[c, :n, n : 2 * n] = hqv
+        H[c, n : 2 * n, :n] = hqv.T
+        H[c, n : 2 * n, n : 2 * n] = 0.5 * (hvv + hvv.T)
+        # q-q: central differences of the analytic gradient in theta
+        for i in range(n):
+            for k, sign in enumerate((1.0, -1.0)):
+                d_q[k, i] = derivatives(model, data, cfg(theta + sign * Q_STEP * eye[i]), vc, ac)[0]
+        g = lc @ d_q  # [k, i, o] = (lam^T D_q(theta +- h e_i))_o
+        hqq = (g[0] - g[1]) / (2 * Q_STEP)
+        H[c, :n, :n] = 0.5 * (hqq + hqq.T)
+    return H
+
+
+def payload_gradient(
+    dynamics: PinocchioDynamics,
+    q: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    lam: np.ndarray,
+) -> np.ndarray:
+    """Gradient of ``lam_c . w(q_c, v_c, a_c)`` in the state: the m-x Hessian block.
+
+    ``w`` is the torque per kilogram of payload (``tau = tau_robot + m w``), so this is
+    ``d^2 L / dm dx`` of ``L = sum_c lam_c . tau_c``, independent of ``m``.  Exact (to
+    rounding): the RNEA derivatives of a model whose only mass is one kilogram of payload
+    (:func:`unit_payload_model`).
+
+    Parameters
+    ----------
+    dynamics : PinocchioDynamics
+    q, v, a : (C, n) arrays
+        Joint coordinates ``theta``, rates and accelerations at C check points.
+    lam : (C, n) array
+        Multipliers of the torques.
+
+    Returns
+    -------
+    (C, 3n) array
+        ``[c, :] = (lam_c^T dw/dq, lam_c^T dw/dv, lam_c^T dw/da)``, units
+        ``[lam] N m / (kg [x])``.
+    """
+    q, v, a, lam = _states(dynamics, q, v, a, lam)
+    C, n = q.shape
+    model = unit_payload_model(dynamics)
+    data = model.createData()
+    cfg = dynamics.robot.configuration
+    out = np.empty((C, 3 * n))
+    for c in range(C):
+        dq, dv, m = pin.computeRNEADerivatives(model, data, cfg(q[c]), v[c], a[c])
+        out[c, :n] = lam[c] @ dq
+        out[c, n : 2 * n] = lam[c] @ dv
+        out[c, 2 * n :] = _symmetric(m) @ lam[c]
+    return out
+
+
+def stencil_matrix(layout, points: CheckPoints) -> sp.csr_matrix:
+    """``S`` ``(3 n C, layout.size)``: the check points' states from the LP's columns.
+
+    Row ``3 n c + (kind) n + i`` is ``q, v`` or ``a`` (kind 0, 1, 2) of joint ``i`` at check
+    point ``c``, as ``points.stencil`` combines the node columns of ``layout``.
+    """
+    n, C = layout.n, points.count
+    column_of = {"q": layout.q, "v": layout.v, "a": layout.a}
+    rows, cols, vals = [], [], []
+    joints = np.arange(n)
+    for kind_index, kind in enumerate(("q", "v", "a")):
+        for src, idx, weight in points.stencil[kind]:
+            idx = np.asarray(idx)
+            weight = np.asarray(weight, dtype=float)
+            r = 3 * n * np.arange(C)[:, None] + kind_index * n + joints[None, :]
+            rows.append(r.reshape(-1))
+            cols.append(column_of[src](idx[:, None], joints[None, :]).reshape(-1))
+            vals.append(np.repeat(weight, n))
+    r, c_, w = (np.concatenate(x) for x in (rows, cols, vals))
+    keep = w != 0.0
+    return sp.csr_matrix((w[keep], (r[keep], c_[keep])), shape=(3 * n * C, layout.size))
+
+
+def stencil_hessian(
+    layout,
+    points: CheckPoints,
+    H: np.ndarray,
+    Hm: np.ndarray | None = None,
+) -> sp.csc_matrix:
+    """The Hessian of ``sum_c lam_c . tau_c`` in the LP's columns.
+
+    Each check point's state is ``x_c = S_c z`` for the LP's column vector ``z`` (the stencil
+    of ``points``), so the state block is ``sum_c S_c^T H_c S_c``; the mass column 0 gets
+    the coupling ``sum_c S_c^T Hm_c`` in its row and column (``d^2 / dm^2 = 0``: the
+    torques are affine in the mass).  Columns other than ``m, q, v, a`` stay empty.
+
+    Parameters
+    ----------
+    layout : loadcap.transcription.Layout
+    points : CheckPoints
+        The C check points of ``H``.
+    H : (C, 3n, 3n) array
+        Per check point Hessians (:func:`lagrangian_hessian`); symmetrised here.
+    Hm : (C, 3n) array, optional
+        Per check point m-x coupling (:func:`payload_gradient`); default none.
+
+    Returns
+    -------
+    scipy.sparse.csc_matrix ``(layout.size, layout.size)``
+        Symmetric, banded in the node columns.
+    """
+    n, C = layout.n, points.count
+    H = np.asarray(H, dtype=float)
+    if H.shape != (C, 3 * n, 3 * n):
+        raise InputError(
+            f"H: expected shape ({C}, {3 * n}, {3 * n}) (check points, 3n, 3n), got {H.shape}"
+        )
+    S = stencil_matrix(layout, points)
+    N = 3 * n
+    r = (np.arange(C)[:, None, None] * N + np.arange(N)[None, :, None]).repeat(N, axis=2)
+    c_ = (np.arange(C)[:, None, None] * N + np.arange(N)[None, None, :]).repeat(N, axis=1)
+    blocks = sp.csr_matrix(
+        (0.5 * (H + H.transpose(0, 2, 1)).reshape(-1), (r.reshape(-1), c_.reshape(-1))),
+        shape=(C * N, C * N),
+    )
+    out = (S.T @ blocks @ S).tocsc()
+    if Hm is not None:
+        Hm = np.asarray(Hm, dtype=float)
+        if Hm.shape != (C, N):
+            raise InputError(f"Hm: expected shape ({C}, {N}) (check points, 3n), got {Hm.shape}")
+        g = S.T @ Hm.reshape(-1)  # (size,)
+        j = np.flatnonzero(g)
+        zeros = np.zeros(j.size, dtype=int)
+        coupling = sp.csc_matrix(
+            (
+                np.concatenate([g[j], g[j]]),
+                (np.concatenate([zeros, j]), np.concatenate([j, zeros])),
+            ),
+            shape=out.shape,
+        )
+        out = (out + coupling).tocsc()
+    return out
+
+
+def convexify(H_blocks: np.ndarray, floor: float = 0.0) -> np.ndarray:
+    """Each block projected onto ``{X = X^T, X >= floor I}``: eigenvalues clipped at ``floor``.
+
+    Parameters
+    ----------
+    H_blocks : (C, N, N) array
+        Per check point Hessians (symmetrised first).
+    floor : float
+        Smallest eigenvalue kept, in the blocks' units (>= 0 for a convex QP).
+
+    Returns
+    -------
+    (C, N, N) array
+        The nearest (Frobenius norm) symmetric matrices with spectra ``>= floor``.
+    """
+    H = np.asarray(H_blocks, dtype=float)
+    if H.ndim != 3 or H.shape[1] != H.shape[2]:
+        raise InputError(f"H_blocks: expected shape (C, N, N), got {H.shape}")
+    if not np.isfinite(floor):
+        raise InputError(f"floor must be a finite number, got {floor!r}")
+    w, V = np.linalg.eigh(0.5 * (H + H.transpose(0, 2, 1)))
+    return np.einsum("cij,cj,ckj->cik", V, np.maximum(w, floor), V)
