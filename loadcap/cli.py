@@ -155,6 +155,7 @@ def _settings_overrides(args: argparse.Namespace) -> dict:
             ("nodes", args.nodes),
             ("scheme", args.scheme),
             ("terminal", args.terminal),
+            ("ends", args.ends),
             ("lp_solver", args.solver),
             ("max_iterations", args.max_iterations),
             ("time_limit_s", args.time_limit),
@@ -311,6 +312,19 @@ def progress_line(record) -> str:
     )
 
 
+def robot_lines(robot) -> str:
+    """The robot a solve used: its name, the URDF file and the payload frame (stdout)."""
+    line = f"{'robot:':17s}{robot.name} ({robot.urdf_path})"
+    if robot.note:
+        line += f"\n{'':17s}note: {robot.note}"
+    return f"{line}\n{'payload frame:':17s}{robot.payload_frame}"
+
+
+def solve_summary(task, result) -> str:
+    """What ``loadcap solve`` prints on stdout: the robot, then the result's summary."""
+    return f"{robot_lines(task.robot)}\n{result.summary()}"
+
+
 @contextlib.contextmanager
 def _no_interrupt():
     """Hold Ctrl-C off while the result file is written (the main thread only)."""
@@ -389,9 +403,9 @@ def cmd_solve(args) -> int:
                 result.to_json(args.out)
                 _usual_permissions(args.out)
             except OSError as exc:
-                print(result.summary())
+                print(solve_summary(task, result))
                 raise InputError(f"--out: cannot write {args.out!r}: {exc.strerror}") from None
-    print(result.summary(), flush=True)
+    print(solve_summary(task, result), flush=True)
     if args.out is not None and not args.quiet:
         _err(f"result written to {args.out}")
     if args.plot is not None:
@@ -640,7 +654,13 @@ def cmd_sweep(args) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``loadcap`` argument parser (its errors raise instead of exiting)."""
-    from .settings import MAX_NODES, SCHEMES, TERMINALS
+    from .settings import ENDS, MAX_NODES, SCHEMES, TERMINALS
+
+    ends_help = (
+        "held (default): the payload must also be held at rest at the start and goal; "
+        "free: the classic formulation (Wang & Ravani, the seed paper), end accelerations free "
+        "and nothing asked of the arm at rest"
+    )
 
     parser = _Parser(
         prog="loadcap",
@@ -663,6 +683,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--nodes", type=int, help=f"time points, 2 to {MAX_NODES}")
     g.add_argument("--scheme", choices=SCHEMES)
     g.add_argument("--terminal", choices=TERMINALS)
+    g.add_argument("--ends", choices=ENDS, help=ends_help)
     g.add_argument("--solver", metavar="NAME", help="LP back-end: clarabel (default), highs, ...")
     g.add_argument("--max-iterations", type=int, metavar="N", help="largest number of LPs")
     g.add_argument("--time-limit", type=float, metavar="S", help="wall-clock budget, s")
@@ -730,6 +751,7 @@ def build_parser() -> argparse.ArgumentParser:
         g.add_argument("--nodes", type=int, help=f"time points, 2 to {MAX_NODES}")
         g.add_argument("--scheme", choices=SCHEMES)
         g.add_argument("--terminal", choices=TERMINALS)
+        g.add_argument("--ends", choices=ENDS, help=ends_help)
         g.add_argument(
             "--solver", metavar="NAME", help="LP back-end: clarabel (default), highs, ..."
         )

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -115,6 +116,9 @@ class Robot:
         Joint name -> value (rad or m) of the joints removed from the motion.
     source : str
         What :func:`load_robot` was given (a path or a name), to rebuild the robot elsewhere.
+    note : str
+        How the URDF was chosen when it is not the obvious one (an example-robot-data
+        loader that names another robot's file, :func:`example_robot`); "" otherwise.
     """
 
     name: str
@@ -127,6 +131,7 @@ class Robot:
     limit_problems: list[str] = field(default_factory=list)
     locked_joints: dict[str, float] = field(default_factory=dict)
     source: str = ""
+    note: str = ""
 
     def __post_init__(self) -> None:
         self.data = self.model.createData()
@@ -227,6 +232,8 @@ class Robot:
             f"robot {self.name!r} ({self.urdf_path}), {self.nv} DOF, "
             f"payload at {self.payload_frame!r}"
         ]
+        if self.note:
+            lines.append(f"  note: {self.note}")
         for i, name in enumerate(self.joint_names):
             lines.append(
                 f"  {name:>20s} {self.joint_kinds[i]:10s} range [{self.limits.lower[i]: .4g}, "
@@ -250,8 +257,72 @@ def example_robot_names() -> list[str]:
     return sorted(ROBOTS)
 
 
-def example_robot_urdf(name: str) -> Path:
-    """Path of the installed URDF of example-robot-data's robot ``name``."""
+def _tokens(text: str) -> set[str]:
+    """``"ur10_joint_limited_robot"`` -> ``{"ur10", "joint", "limited", "robot"}``."""
+    return {tok for tok in re.split(r"[^a-z0-9]+", text.lower()) if tok}
+
+
+def urdf_robot_name(path: str | os.PathLike) -> str | None:
+    """The ``name`` of a URDF's ``<robot>`` element (None when absent or unreadable)."""
+    try:
+        return ET.parse(path).getroot().get("name") or None
+    except (ET.ParseError, OSError):
+        return None
+
+
+def _urdf_has_links(path: Path) -> bool:
+    try:
+        return ET.parse(path).getroot().find("link") is not None
+    except (ET.ParseError, OSError):
+        return False
+
+
+@dataclass(frozen=True)
+class ExampleRobot:
+    """Where example-robot-data's robot ``name`` comes from, as loadcap loads it.
+
+    Attributes
+    ----------
+    name : str
+        The example-robot-data name.
+    urdf_path : Path or None
+        The URDF loadcap loads (None when there is none it can load; ``problem`` says why).
+    note : str
+        Set when loadcap loads another file than example-robot-data's loader names (the
+        loader's URDF describes another robot), saying which and why.
+    problem : str
+        Why loadcap cannot load the robot (floating base, no URDF, wrong URDF); "" if it can.
+    floating_base : bool
+        example-robot-data loads the robot with a free-flyer base.
+    """
+
+    name: str
+    urdf_path: Path | None
+    note: str = ""
+    problem: str = ""
+    floating_base: bool = False
+
+
+def _other_robot_named(name: str, texts: Sequence[str], robots) -> str | None:
+    """Another example-robot-data name that ``texts`` (file name, robot name) spell out."""
+    words = set().union(*(_tokens(t) for t in texts))
+    for other in sorted(robots, key=len, reverse=True):
+        if other != name and _tokens(other) <= words:
+            return other
+    return None
+
+
+def example_robot(name: str) -> ExampleRobot:
+    """What loadcap loads for example-robot-data's ``name`` (see :class:`ExampleRobot`).
+
+    example-robot-data's loaders are classes that name a URDF file; a few load the file of
+    another robot (5.0.0 maps ``ur3`` to ``ur5_robot.urdf``).  A loader is taken to point
+    at another robot's description when neither its file path nor the URDF's
+    ``<robot name>`` contains the words of ``name`` while they do spell another
+    example-robot-data name; loadcap then loads ``NAME_robot.urdf`` or ``NAME.urdf`` from the
+    same directory when one is installed whose ``<robot name>`` is ``name``, and refuses the
+    robot otherwise.
+    """
     from example_robot_data.robots_loader import ROBOTS, getModelPath
 
     if name not in ROBOTS:
@@ -260,21 +331,76 @@ def example_robot_urdf(name: str) -> Path:
             f"known names: {', '.join(sorted(ROBOTS))}"
         )
     loader = ROBOTS[name]
+    floating = bool(getattr(loader, "free_flyer", False))
     if not getattr(loader, "urdf_filename", None):
-        raise ModelError(f"example-robot-data robot {name!r} has no URDF description")
-    if getattr(loader, "free_flyer", False):
-        raise ModelError(
-            f"example-robot-data robot {name!r} has a floating base; loadcap handles fixed-base "
-            "serial arms only"
+        return ExampleRobot(
+            name, None, problem="it has no URDF description", floating_base=floating
         )
     rel = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
     try:
         root = getModelPath(rel)
     except OSError as exc:
+        return ExampleRobot(
+            name, None, problem=f"its URDF {rel!r} is not installed ({exc})", floating_base=floating
+        )
+    path = (Path(root) / rel).resolve()
+    problem = "it has a floating base" if floating else ""
+    described = urdf_robot_name(path) or ""
+    wanted = _tokens(name)
+    if wanted <= _tokens(rel) | _tokens(described):
+        return ExampleRobot(name, path, problem=problem, floating_base=floating)
+    other = _other_robot_named(name, (path.stem, described), ROBOTS)
+    if other is None:
+        return ExampleRobot(name, path, problem=problem, floating_base=floating)
+    loaded = f"{path.name}" + (f" (<robot name={described!r}>)" if described else "")
+    for candidate in (path.parent / f"{name}_robot.urdf", path.parent / f"{name}.urdf"):
+        if (
+            candidate.is_file()
+            and urdf_robot_name(candidate) == name
+            and _urdf_has_links(candidate)
+        ):
+            note = (
+                f"example-robot-data's loader for {name!r} names {loaded}, the {other} "
+                f"description; loaded {candidate.name} instead"
+            )
+            return ExampleRobot(
+                name, candidate.resolve(), note=note, problem=problem, floating_base=floating
+            )
+    problem = problem or (
+        f"example-robot-data's loader for {name!r} names {loaded}, the {other} description, "
+        f"and no {name}_robot.urdf or {name}.urdf with <robot name={name!r}> is installed next "
+        f"to it; give a {name} URDF with --urdf (or load_robot(path))"
+    )
+    return ExampleRobot(name, None, problem=problem, floating_base=floating)
+
+
+def example_robot_urdf(name: str) -> Path:
+    """Path of the installed URDF of example-robot-data's robot ``name``.
+
+    Raises
+    ------
+    InputError
+        ``name`` is not an example-robot-data name.
+    ModelError
+        The robot has no URDF, a floating base, or a loader that names another robot's
+        URDF with no file of its own installed (:func:`example_robot`).
+    """
+    return _loadable_example_robot(name).urdf_path
+
+
+def _loadable_example_robot(name: str) -> ExampleRobot:
+    """:func:`example_robot`, raising unless loadcap can load it (see
+    :func:`example_robot_urdf`)."""
+    found = example_robot(name)
+    if found.floating_base:
         raise ModelError(
-            f"example-robot-data robot {name!r}: its URDF {rel!r} is not installed ({exc})"
-        ) from None
-    return (Path(root) / rel).resolve()
+            f"example-robot-data robot {name!r} has a floating base; loadcap handles fixed-base "
+            "serial arms only (use a fixed-base variant, or its URDF with the floating joint "
+            "removed, through --urdf)"
+        )
+    if found.urdf_path is None:
+        raise ModelError(f"example-robot-data robot {name!r}: {found.problem}")
+    return found
 
 
 # --------------------------------------------------------------------------------------
@@ -590,8 +716,10 @@ def load_robot(
         if not path.is_file():
             raise InputError(f"URDF file {src!r} does not exist")
         urdf_path = path.resolve()
+        note = ""
     else:
-        urdf_path = example_robot_urdf(src)
+        found = _loadable_example_robot(src)
+        urdf_path, note = found.urdf_path, found.note
     check = _check_urdf(urdf_path)
     try:
         if check.patched:  # absent limits filled in; reported below
@@ -729,6 +857,7 @@ def load_robot(
         limit_problems=problems,
         locked_joints=locked,
         source=src,
+        note=note,
     )
 
 

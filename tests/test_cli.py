@@ -574,3 +574,26 @@ def test_a_bug_is_one_line_and_exit_3(capsys, monkeypatch):
     monkeypatch.setenv("LOADCAP_DEBUG", "1")
     with pytest.raises(ZeroDivisionError):
         main(["solve", SEED, "--nodes", "10"])
+
+
+# ------------------------------------------------------------------ issue 9: the arm asked for
+
+
+def test_summary_names_the_urdf_and_the_frame(capsys):
+    argv = ["solve", "--robot", "ur3", *UR5_QUICK[3:], "--nodes", 10, "--max-iterations", 1]
+    code, out, err = run(capsys, *argv, "--quiet")
+    assert code in (0, 1), err
+    lines = out.splitlines()
+    robot = next(line for line in lines if line.startswith("robot:"))
+    assert robot.split()[1] == "ur3"
+    assert robot.rstrip().endswith("ur3_robot.urdf)")
+    assert any(line.split() == ["payload", "frame:", "tool0"] for line in lines)
+
+
+def test_a_loader_of_another_robot_is_exit_2(capsys, monkeypatch):
+    from example_robot_data.robots_loader import ROBOTS
+
+    monkeypatch.setitem(ROBOTS, "ur7", ROBOTS["ur5"])
+    code, out, err = run(capsys, "solve", "--robot", "ur7", *UR5_QUICK[3:])
+    assert code == 2 and out == ""
+    one_error_line(err, "'ur7'", "ur5_robot.urdf")

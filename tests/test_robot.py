@@ -506,3 +506,49 @@ def test_patched_urdf_builds_the_same_model(tmp_path):
     assert patched.payload_placement == original.payload_placement
     fixed = load_robot(path, "tool", effort_limits=[40, 20, 100])
     assert fixed.limit_problems == [] and fixed.limits == original.limits
+
+
+# --------------------------------------------------------------------------------------
+# example-robot-data loaders that name another robot's URDF (issue 9, item 2)
+# --------------------------------------------------------------------------------------
+
+
+def _robot_element_name(path) -> str | None:
+    return ET.parse(path).getroot().get("name")
+
+
+def test_ur3_loads_the_ur3_description():
+    # example-robot-data 5.0.0 registers UR5Loader (ur5_robot.urdf) under "ur3"
+    from example_robot_data.robots_loader import ROBOTS
+
+    ur3 = load_robot("ur3", "tool0")
+    ur5 = load_robot("ur5", "tool0")
+    assert _robot_element_name(ur3.urdf_path) == "ur3"
+    assert ur3.urdf_path != ur5.urdf_path
+    assert ur3.name == "ur3"
+    if ROBOTS["ur3"].urdf_filename == "ur5_robot.urdf":  # the loader's bug is still there
+        assert "ur5_robot.urdf" in ur3.note and ur3.urdf_path.name in ur3.note
+    # the UR3 is the lighter arm: its links weigh less than the UR5's
+    mass = [sum(r.model.inertias[j].mass for j in range(1, r.model.njoints)) for r in (ur3, ur5)]
+    assert mass[0] < 0.7 * mass[1]
+    assert ur5.note == ""
+
+
+def test_a_loader_of_another_robot_without_its_own_file_is_refused(monkeypatch):
+    from example_robot_data.robots_loader import ROBOTS
+
+    monkeypatch.setitem(ROBOTS, "ur7", ROBOTS["ur5"])  # no ur7 URDF is installed
+    with pytest.raises(ModelError) as info:
+        load_robot("ur7", "tool0")
+    message = str(info.value)
+    for word in ("'ur7'", "ur5_robot.urdf", "ur5", "--urdf"):
+        assert word in message
+
+
+def test_loaders_of_variants_are_not_taken_for_another_robot():
+    from loadcap.robot import example_robot
+
+    for name in ("ur5", "ur10_limited", "ur3_gripper", "panda_collision", "double_pendulum"):
+        found = example_robot(name)
+        assert found.note == "" and found.problem == "", (name, found)
+        assert found.urdf_path is not None and found.urdf_path.is_file()
