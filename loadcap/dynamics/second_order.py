@@ -286,7 +286,8 @@ def stencil_hessian(
         (0.5 * (H + H.transpose(0, 2, 1)).reshape(-1), (r.reshape(-1), c_.reshape(-1))),
         shape=(C * N, C * N),
     )
-    out = (S.T @ blocks @ S).tocsc()
+    out = S.T @ blocks @ S
+    out = (0.5 * (out + out.T)).tocsc()  # S^T (B S) is symmetric only to rounding
     if Hm is not None:
         Hm = np.asarray(Hm, dtype=float)
         if Hm.shape != (C, N):
