@@ -46,6 +46,10 @@ Exit status
 130  Ctrl-C before any result existed (nothing to write); ``sweep``: Ctrl-C (the
      finished points are in ``--out``)
 ===  ==========================================================================
+
+SIGTERM (``timeout``, ``kill``, batch schedulers) is handled as Ctrl-C: a solve stops
+with status ``interrupted`` (its message says SIGTERM), the summary printed and ``--out``
+written, exit status 1; a sweep stops with the finished points in ``--out``.
 """
 
 from __future__ import annotations
@@ -325,18 +329,57 @@ def solve_summary(task, result) -> str:
     return f"{robot_lines(task.robot)}\n{result.summary()}"
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where Ctrl-C's KeyboardInterrupt is (:func:`_terminate_as_interrupt`)."""
+
+
+#: the signal numbers received while :func:`_terminate_as_interrupt` was active
+_terminations: list[int] = []
+
+
+def _on_terminate(signum, frame) -> None:
+    _terminations.append(signum)
+    # a terminal's Ctrl-C reaches the whole foreground process group, the workers of a
+    # sweep included; SIGTERM reaches this process only: pass it on as SIGINT to our own
+    # children so that their solves stop the way Ctrl-C stops them
+    multiprocessing = sys.modules.get("multiprocessing")  # not imported: no children
+    for child in multiprocessing.active_children() if multiprocessing else ():
+        with contextlib.suppress(OSError, ValueError, TypeError):
+            os.kill(child.pid, signal.SIGINT)
+    raise Terminated
+
+
+@contextlib.contextmanager
+def _terminate_as_interrupt():
+    """Treat SIGTERM (``timeout``, ``kill``, batch schedulers) as Ctrl-C while a command runs:
+    a solve stops with status ``interrupted``, its summary printed and ``--out`` written; a
+    sweep stops with the finished points written. The main thread only."""
+    _terminations.clear()
+    try:
+        previous = signal.signal(signal.SIGTERM, _on_terminate)
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 @contextlib.contextmanager
 def _no_interrupt():
-    """Hold Ctrl-C off while the result file is written (the main thread only)."""
+    """Hold Ctrl-C and SIGTERM off while the result file is written (the main thread only)."""
+    held = (signal.SIGINT, signal.SIGTERM)
     try:
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        previous = [signal.signal(sig, signal.SIG_IGN) for sig in held]
     except ValueError:  # not the main thread: nothing to hold off
         yield
         return
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for sig, handler in zip(held, previous, strict=True):
+            signal.signal(sig, handler)
 
 
 def _usual_permissions(path: str) -> None:
@@ -397,6 +440,13 @@ def cmd_solve(args) -> int:
         # before the loop or during the verification, when no result exists yet
         _err("loadcap: interrupted before a result existed; nothing written")
         return EXIT_INTERRUPTED
+    if _terminations and result.status == "interrupted":
+        said = "interrupted by the user"
+        result.message = (
+            result.message.replace(said, "interrupted by SIGTERM")
+            if said in result.message
+            else f"{result.message} (SIGTERM)"
+        )
     if args.out is not None:  # first, so that nothing after it can lose the result
         with _no_interrupt():
             try:
@@ -627,7 +677,7 @@ def cmd_sweep(args) -> int:
             table = sweep(executor)
     except KeyboardInterrupt:
         where = f"; finished points are in {args.out} (--resume continues)" if args.out else ""
-        _err(f"loadcap: interrupted{where}")
+        _err(f"loadcap: {'terminated (SIGTERM)' if _terminations else 'interrupted'}{where}")
         return EXIT_INTERRUPTED
     print(table.to_text())
     print(table.summary(), flush=True)
@@ -847,7 +897,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             args = build_parser().parse_args(argv)
         except SystemExit as exc:  # --help, --version
             return int(exc.code or 0)
-        return args.func(args)
+        with _terminate_as_interrupt():
+            return args.func(args)
     except _UsageError as exc:
         _err(f"loadcap: error: {_one_line(exc)}")
     except LoadcapError as exc:
@@ -855,8 +906,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:  # unreadable files and the like
         where = f" {exc.filename!r}" if exc.filename else ""
         _err(f"loadcap: error: cannot use{where}: {exc.strerror or exc}")
-    except KeyboardInterrupt:
-        _err("loadcap: interrupted")
+    except KeyboardInterrupt as exc:
+        _err(
+            "loadcap: terminated (SIGTERM)"
+            if isinstance(exc, Terminated)
+            else "loadcap: interrupted"
+        )
         return EXIT_INTERRUPTED
     except Exception as exc:
         if os.environ.get("LOADCAP_DEBUG"):

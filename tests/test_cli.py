@@ -597,3 +597,49 @@ def test_a_loader_of_another_robot_is_exit_2(capsys, monkeypatch):
     code, out, err = run(capsys, "solve", "--robot", "ur7", *UR5_QUICK[3:])
     assert code == 2 and out == ""
     one_error_line(err, "'ur7'", "ur5_robot.urdf")
+
+
+# ------------------------------------------------------------------ issue 9: SIGTERM
+
+
+def _terminate_after_first_line(argv, timeout=120):
+    """Run ``argv``, send SIGTERM once a first line is on stderr; (process, first, out, err)."""
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        first = proc.stderr.readline()  # the run is under way
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=timeout)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return proc, first, out, err
+
+
+def test_sigterm_still_writes_the_result(tmp_path):
+    # 200 nodes of the UR5 task take ~200 LPs: the run is far from done after the first
+    out_file = tmp_path / "terminated.json"
+    argv = [*command(), "solve", UR5, "--nodes", "200", "--out", str(out_file)]
+    proc, first, out, err = _terminate_after_first_line(argv)
+    assert first.startswith("iteration"), first
+    assert proc.returncode == 1, err
+    assert "status:          interrupted (interrupted by SIGTERM)" in out
+    assert "payload:" in out and "Traceback" not in err
+    data = json.loads(out_file.read_text())
+    assert data["status"] == "interrupted" and "SIGTERM" in data["message"]
+    assert data["payload_kg"] > 0
+    assert np.shape(data["q"]) == (200, 6)
+
+
+def test_sigterm_stops_a_sweep_with_the_finished_points(tmp_path):
+    out_file = tmp_path / "sweep.csv"
+    argv = [
+        *command(),
+        *("sweep", "duration", SEED, "--from", "0.5", "--to", "2", "--steps", "12"),
+        *("--nodes", "40", "--workers", "2", "--out", str(out_file)),
+    ]
+    proc, first, _, err = _terminate_after_first_line(argv)
+    assert "1/12 points done" in first, first
+    assert proc.returncode == 130, err
+    assert err.strip().endswith("--resume continues)") and "SIGTERM" in err
+    rows = out_file.read_text().splitlines()
+    assert rows[0].startswith("point,") and 2 <= len(rows) < 13
