@@ -54,7 +54,13 @@ class CarriedPayload:
     max_use_without_payload : float
         Largest limit use at zero payload (1 = on the limit).
     range_violation : float
-        Largest excursion outside the joint ranges (rad, m); 0 when inside.
+        Largest excursion outside the joint ranges (rad, m); 0 when inside.  With the
+        trapezoid it includes the middle Bernstein control points of each interval
+        (:func:`control_point_excess`), so that the whole interpolated curve is in range.
+    control_violation : float
+        Largest use above 1 of the speed-only rows at the middle Bernstein control points
+        (trapezoid; :func:`control_point_excess`): payload-independent, and counted in
+        ``violation`` and ``feasible``.
     """
 
     payload_kg: float
@@ -65,6 +71,7 @@ class CarriedPayload:
     binding: tuple[int, int, int] | None
     max_use_without_payload: float
     range_violation: float
+    control_violation: float = 0.0
 
 
 def row_coefficients(
@@ -78,12 +85,18 @@ def row_coefficients(
 
 
 def carried_payload(
-    g: np.ndarray, s: np.ndarray, range_violation: float = 0.0, tolerance: float = 0.0
+    g: np.ndarray,
+    s: np.ndarray,
+    range_violation: float = 0.0,
+    tolerance: float = 0.0,
+    control_violation: float = 0.0,
 ) -> CarriedPayload:
     """Largest payload from the row coefficients ``g`` and ``s`` (``(K, r, n)``).
 
     ``tolerance`` is the limit use above 1 accepted as round-off (the result is feasible
     when the largest violation is within it); at least :data:`ROUND_OFF`.
+    ``control_violation`` is a payload-independent use above 1 found elsewhere (the speed
+    at the Bernstein control points), folded into ``violation``.
     """
     tolerance = max(tolerance, ROUND_OFF)
     slack = 1.0 - g
@@ -99,7 +112,9 @@ def carried_payload(
     use = g + (mass if np.isfinite(mass) else 0.0) * s
     over = np.maximum(use - 1.0, 0.0)
     violation = float(over.max()) if over.size else 0.0
-    excess = float(over.sum())
+    control_violation = max(float(control_violation), 0.0)
+    violation = max(violation, control_violation)
+    excess = float(over.sum()) + control_violation
     feasible = violation <= tolerance and range_violation <= tolerance and np.isfinite(mass)
     if violation > tolerance or not np.isfinite(m_hi):
         flat_index = np.argmax(use) if use.size else None
@@ -119,6 +134,7 @@ def carried_payload(
         binding=binding,
         max_use_without_payload=float(g.max()) if g.size else 0.0,
         range_violation=float(range_violation),
+        control_violation=control_violation,
     )
 
 
@@ -128,6 +144,64 @@ def range_violation(robot: Robot, q: np.ndarray) -> float:
     return float(max(0.0, np.max(lo - q), np.max(q - hi)))
 
 
+def speed_only_rows(actuators: ActuatorModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The (row, joint) pairs whose row involves the speed alone (``c_tau = 0 != c_v``):
+    row indices ``(P,)``, joint indices ``(P,)``, coefficients ``c_v / rhs`` ``(P,)``."""
+    c_tau, c_v, rhs = actuators.inequalities()
+    r_idx, i_idx = np.nonzero((c_tau == 0.0) & (c_v != 0.0))
+    return r_idx, i_idx, c_v[r_idx, i_idx] / rhs[r_idx, i_idx]
+
+
+def control_speed_use(trajectory: Trajectory, actuators: ActuatorModel) -> np.ndarray:
+    """Use ``(K-1, r, n)`` of the speed-only rows at the middle Bernstein control point
+    ``v_k + h a_k / 2`` of every interval (trapezoid; see
+    :func:`loadcap.transcription.speed_control_rows`); ``-inf`` for the other rows, and an
+    empty array for euler (its rate is linear between nodes)."""
+    r_idx, i_idx, coef = speed_only_rows(actuators)
+    R = actuators.inequalities()[0].shape[0]
+    if trajectory.scheme != "trapezoid" or trajectory.nodes < 2:
+        return np.zeros((0, R, trajectory.n))
+    control = trajectory.v[:-1] + 0.5 * trajectory.step * trajectory.a[:-1]
+    use = np.full((trajectory.nodes - 1, R, trajectory.n), -np.inf)
+    use[:, r_idx, i_idx] = coef[None, :] * control[:, i_idx]
+    return use
+
+
+def with_control_use(
+    use: np.ndarray, trajectory: Trajectory, actuators: ActuatorModel
+) -> np.ndarray:
+    """The limit use ``(C, r, n)`` at check points whose first ``K`` are the nodes, with the
+    speed-only rows of node ``k`` raised to their use at the control point of interval
+    ``k`` (the speed's bulge after the node): what the restoration phase must remove."""
+    control = control_speed_use(trajectory, actuators)
+    if control.size == 0:
+        return use
+    out = np.array(use, dtype=float, copy=True)
+    K1 = control.shape[0]
+    out[:K1] = np.maximum(out[:K1], control)
+    return out
+
+
+def control_point_excess(
+    trajectory: Trajectory, actuators: ActuatorModel, lower: np.ndarray, upper: np.ndarray
+) -> tuple[float, float]:
+    """What the middle Bernstein control points of the trapezoid's quadratic ``v`` and ``q``
+    exceed: ``(speed, range)``, the largest use above 1 of the speed-only rows at
+    ``v_k + h a_k / 2`` and the largest excursion (rad, m) of ``q_k + h v_k / 2`` outside
+    ``[lower, upper]``.  With the nodes within the limits, zeros here mean the whole
+    interpolated curve is (convex hull of the control points).  ``(0, 0)`` for euler."""
+    if trajectory.scheme != "trapezoid" or trajectory.nodes < 2:
+        return 0.0, 0.0
+    control_use = control_speed_use(trajectory, actuators)
+    speed = float(max(0.0, np.max(control_use) - 1.0)) if control_use.size else 0.0
+    q_ctl = trajectory.q[:-1] + 0.5 * trajectory.step * trajectory.v[:-1]
+    with np.errstate(invalid="ignore"):
+        out = np.maximum(lower - q_ctl, q_ctl - upper)
+    out = out[np.isfinite(out)]
+    rng = float(max(0.0, out.max())) if out.size else 0.0
+    return speed, rng
+
+
 def payload_along(
     robot: Robot | PinocchioDynamics,
     trajectory: Trajectory,
@@ -135,6 +209,7 @@ def payload_along(
     payload: Payload | None = None,
     tolerance: float = 0.0,
     midpoints: bool = False,
+    holding: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> CarriedPayload:
     """Largest payload that the fixed ``trajectory`` can carry within ``actuators``' limits.
 
@@ -152,6 +227,9 @@ def payload_along(
     midpoints : bool
         Check the limits at the interval midpoints too, on the state the trajectory's
         scheme interpolates there (what the solver does with ``midpoint_limits``).
+    holding : ((P, r, n), (P, r, n)) arrays, optional
+        Rows of the poses where the payload is held at rest
+        (:func:`loadcap.holding.holding_coefficients`), checked in addition to the motion.
 
     Returns
     -------
@@ -159,7 +237,7 @@ def payload_along(
     """
     dynamics = robot if isinstance(robot, PinocchioDynamics) else PinocchioDynamics(robot, payload)
     points = check_points(trajectory.nodes, trajectory.duration, trajectory.scheme, midpoints)
-    return carried_at(dynamics, actuators, points, trajectory, tolerance)[0]
+    return carried_at(dynamics, actuators, points, trajectory, tolerance, holding)[0]
 
 
 def carried_at(
@@ -168,10 +246,23 @@ def carried_at(
     points: CheckPoints,
     trajectory: Trajectory,
     tolerance: float = 0.0,
+    holding: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[CarriedPayload, np.ndarray, np.ndarray]:
     """What ``trajectory`` carries with its limits checked at ``points``, and the two torque
-    parts there: ``(carried, tau_robot, w)``, the arrays ``(C, n)``."""
+    parts there: ``(carried, tau_robot, w)``, the arrays ``(C, n)``.
+
+    ``holding`` (``g, s`` of the held poses, ``(P, r, n)`` each) adds the rows of holding the
+    payload at rest; a ``binding`` node index ``>= C`` then names held pose ``index - C``.
+    """
     q, v, a = points.states(trajectory)
     tau_robot, w = dynamics.split(q, v, a)
     g, s = row_coefficients(actuators, tau_robot, w, v)
-    return carried_payload(g, s, range_violation(dynamics.robot, q), tolerance), tau_robot, w
+    if holding is not None and holding[0].size:
+        g = np.concatenate([g, holding[0]])
+        s = np.concatenate([s, holding[1]])
+    limits = dynamics.robot.limits
+    speed_excess, range_excess = control_point_excess(
+        trajectory, actuators, limits.lower, limits.upper
+    )
+    ranges = max(range_violation(dynamics.robot, q), range_excess)
+    return carried_payload(g, s, ranges, tolerance, speed_excess), tau_robot, w

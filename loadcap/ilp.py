@@ -54,8 +54,9 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from .actuators import ActuatorModel
-from .capacity import CarriedPayload, carried_at
+from .capacity import CarriedPayload, carried_at, with_control_use
 from .dynamics.pinocchio_ import Linearisation, PinocchioDynamics
+from .holding import held_poses, holding_coefficients
 from .lp import solve_lp
 from .settings import SolverSettings
 from .trajectory import CheckPoints, Trajectory, check_points, integrate, project_to_goal
@@ -207,6 +208,12 @@ class PayloadILP:
         self.timing = {"linearisation": 0.0, "assembly": 0.0, "lp": 0.0, "evaluation": 0.0}
         self._points_key: tuple | None = None
         self._points: CheckPoints | None = None
+        #: rows of the ends where the payload is held at rest (none in the classic form)
+        self.holding = (
+            holding_coefficients(dynamics, actuators, held_poses(boundary))
+            if settings.ends == "held"
+            else None
+        )
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self, trajectory: Trajectory, tau_lp=None, payload_lp=math.nan) -> Iterate:
@@ -218,6 +225,7 @@ class PayloadILP:
             self.points_of(trajectory),
             trajectory,
             self.settings.violation_tolerance,
+            self.holding,
         )
         mass = carried.payload_kg if np.isfinite(carried.payload_kg) else 0.0
         b = self.boundary
@@ -244,7 +252,7 @@ class PayloadILP:
         tau = self.dynamics.inverse_dynamics(q, v, a, 0.0)
         c_tau, c_v, rhs = self.actuators.inequalities()
         use = (c_tau[None] * tau[:, None, :] + c_v[None] * v[:, None, :]) / rhs[None]
-        return use, points.t
+        return with_control_use(use, trajectory, self.actuators), points.t
 
     def terminal_cost(self, error: np.ndarray) -> float:
         """``W.e`` of the soft terminal for errors ``(2n,)``."""
@@ -361,6 +369,7 @@ class PayloadILP:
                     step_penalty=damping,
                     points=points,
                     proximal=sigma * max(1.0, m0) if phase == "payload" else 0.0,
+                    holding=self.holding if phase == "payload" else None,
                 )
                 t2 = time.perf_counter()
                 lp = solve_lp(problem, s.lp_solver)

@@ -15,6 +15,10 @@ per degree of freedom, angles for continuous joints; non-finite numbers are ``nu
 ``initial``               the starting trajectory (``t``, ``q``, ``v``, ``a``, ``tau``)
 ``history``               one entry per LP: ``payload_kg``, predicted and actual gain,
                           ratio, accepted, trust radius, step, violation, LP status and time
+``holding``               the payload held at rest at the ends: ``ends`` (``held`` or
+                          ``free``), ``start`` and ``goal`` (``payload_kg``, ``joint`` and
+                          ``limit`` that cap it, ``holds_itself``), and ``limited_by``: what
+                          caps the answer (``holding at the goal``, ``the motion``, ...)
 ``iterates``              accepted iterates: iteration, ``payload_kg``, ``tau`` (for plots)
 ``verification``          the three checks of :mod:`loadcap.verify`
 ``timing_s``              seconds: ``linearisation``, ``assembly``, ``lp``, ``evaluation``,
@@ -103,6 +107,9 @@ class PayloadResult:
         For an ``infeasible`` motion: the shortest duration (s) shown feasible with zero
         payload (:func:`loadcap.feasibility.search_shortest_duration`); None otherwise, or
         when none was found.
+    holding : dict
+        Static payloads at the start and goal and what limits the answer (see the module
+        docstring's ``holding``).
     """
 
     status: str
@@ -124,6 +131,7 @@ class PayloadResult:
     joint_names: list = field(default_factory=list)
     version: str = ""
     shortest_feasible_duration_s: float | None = None
+    holding: dict = field(default_factory=dict)
 
     @property
     def success(self) -> bool:
@@ -160,6 +168,7 @@ class PayloadResult:
             task=self.task,
             joint_names=list(self.joint_names),
             version=self.version,
+            holding=self.holding,
         )
         return data
 
@@ -208,6 +217,7 @@ class PayloadResult:
                 joint_names=data.get("joint_names", []),
                 version=data.get("version", ""),
                 shortest_feasible_duration_s=None if shortest is None else float(shortest),
+                holding=data.get("holding", {}),
                 **arrays,
             )
         except (KeyError, TypeError, ValueError) as exc:
@@ -233,6 +243,39 @@ class PayloadResult:
         return cls.from_dict(data)
 
     # ------------------------------------------------------------------ text
+    def holding_lines(self) -> list[str]:
+        """The summary's lines on holding the payload at rest at the ends."""
+        held = self.holding or {}
+        if not held:
+            return []
+
+        def phrase(end: dict) -> str:
+            if not end.get("holds_itself", True):
+                return (
+                    f"cannot hold even zero payload (joint {end.get('joint')!r} "
+                    f"{end.get('limit')} used at {end.get('use_without_payload', math.nan):.3g}x)"
+                )
+            kg = end.get("payload_kg")
+            if kg is None:
+                return "unbounded (no limit depends on the payload)"
+            return f"{kg:.4f} kg (joint {end.get('joint')!r} {end.get('limit')})"
+
+        free = held.get("ends") == "free"
+        lines = [
+            f"held at rest:    start {phrase(held.get('start', {}))}; "
+            f"goal {phrase(held.get('goal', {}))}",
+        ]
+        if free:
+            over = held.get("exceeds_holding_at") or []
+            beyond = f"; the answer exceeds what the arm holds at the {' and '.join(over)}"
+            lines.append(
+                "ends:            free (classic formulation: the payload need not be held at "
+                "rest at the ends)" + (beyond if over else "")
+            )
+        elif held.get("limited_by"):
+            lines.append(f"limited by:      {held['limited_by']}")
+        return lines
+
     def summary(self) -> str:
         """Human-readable summary (what the CLI prints on stdout)."""
         v = self.verification or {}
@@ -243,6 +286,7 @@ class PayloadResult:
             f"before optimisation (starting trajectory): {self.payload_before_kg:.4f} kg",
             f"iterations:      {self.iterations} LPs",
         ]
+        lines += self.holding_lines()
         if self.shortest_feasible_duration_s is not None:
             lines.append(
                 f"shortest duration feasible with zero payload: "

@@ -15,6 +15,8 @@ from .errors import InputError, SolverError
 
 SCHEMES = ("trapezoid", "euler")
 TERMINALS = ("hard", "soft")
+#: how the ends of the motion are treated (see :mod:`loadcap.holding`)
+ENDS = ("held", "free")
 #: largest number of nodes accepted (memory and time grow linearly; 2000 nodes of a 7-DOF
 #: arm is an LP of ~42 000 variables, still a few seconds per LP)
 MAX_NODES = 2000
@@ -33,6 +35,13 @@ class SolverSettings:
     terminal : {"hard", "soft"}
         ``hard``: the goal state is an equality. ``soft``: the seed's slacks
         ``e >= |Y(t_f) - Y_goal|`` priced in the objective ``-m + W.e``.
+    ends : {"held", "free"}
+        ``held`` (default): the payload must also be held at rest at the start and at the
+        goal (``v = 0``, ``a = 0``: the holding torque within every actuator row), so the
+        answer is a payload the arm can pick up and put down.  ``free``: the classic
+        formulation of Wang & Ravani and the seed paper, positions and rates fixed at the
+        ends and nothing asked of the arm before ``t = 0`` or after ``t_f``; its answer can
+        exceed what the arm holds at rest.  An end with a non-zero rate is never held.
     position_weight : float, kg/rad (kg/m)
         ``W`` of the terminal position error (soft terminal), > 1.  It must outweigh what
         staying short of the goal would gain: on the seed task not moving at all carries
@@ -107,6 +116,7 @@ class SolverSettings:
     nodes: int = 100
     scheme: str = "trapezoid"
     terminal: str = "hard"
+    ends: str = "held"
     position_weight: float = 1e4
     velocity_weight: float = 1e3
     lp_solver: str = "clarabel"
@@ -145,6 +155,11 @@ class SolverSettings:
         if self.terminal not in TERMINALS:
             raise InputError(
                 f"terminal must be one of {', '.join(TERMINALS)}, got {self.terminal!r}"
+            )
+        if self.ends not in ENDS:
+            raise InputError(
+                f"ends must be one of {', '.join(ENDS)} (held: the payload held at rest at the "
+                f"start and goal; free: the classic formulation), got {self.ends!r}"
             )
         for name in ("position_weight", "velocity_weight"):
             value = getattr(self, name)

@@ -38,6 +38,7 @@ from .capacity import payload_along
 from .dynamics.pinocchio_ import PinocchioDynamics
 from .errors import LoadcapError
 from .feasibility import boundary_state_problems, search_shortest_duration
+from .holding import end_payloads, held_poses, holding_coefficients, limited_by
 from .ilp import ILPOutcome, IterationRecord, PayloadILP
 from .lp import check_solver
 from .result import STATUS_TEXT, PayloadResult
@@ -204,6 +205,27 @@ def _numerical_failure(ilp, guess, records, exc) -> ILPOutcome:
     return ILPOutcome("numerical_failure", message, best, start, list(records), dict(ilp.timing))
 
 
+def holding_report(ends_setting: str, ends: dict, payload_kg: float, boundary) -> dict:
+    """The result's ``holding`` entry: static payloads at the ends, what caps the answer,
+    and (classic formulation) the ends whose static payload the answer exceeds."""
+    held = ends_setting == "held"
+    at_rest = {
+        "start": not np.any(boundary.start_velocity != 0.0),
+        "goal": not np.any(boundary.goal_velocity != 0.0),
+    }
+    report = {"ends": ends_setting, **{name: end.to_dict() for name, end in ends.items()}}
+    for name in ends:
+        report[name]["at_rest"] = bool(at_rest[name])
+    considered = {name: end for name, end in ends.items() if at_rest[name]}
+    report["limited_by"] = limited_by(payload_kg, considered, held)
+    report["exceeds_holding_at"] = [
+        name
+        for name, end in ends.items()
+        if np.isfinite(end.payload_kg) and payload_kg > end.payload_kg * (1 + 1e-6) + 1e-9
+    ]
+    return report
+
+
 def solve(
     task: Task,
     initial: Trajectory | None = None,
@@ -242,12 +264,17 @@ def solve(
     problems = boundary_state_problems(task)
     if problems:
         return _boundary_result(task, guess, dynamics, problems, clock)
+    ends = end_payloads(dynamics, task.actuators, boundary)
+    held = settings.ends == "held"
     before = payload_along(
         dynamics,
         guess,
         task.actuators,
         tolerance=settings.violation_tolerance,
         midpoints=settings.midpoint_limits,
+        holding=holding_coefficients(dynamics, task.actuators, held_poses(boundary))
+        if held
+        else None,
     )
 
     records: list[IterationRecord] = []
@@ -314,12 +341,14 @@ def solve(
     if status != "converged" and not message:
         message = STATUS_TEXT.get(status, status)
 
+    payload_kg = float(best.payload_kg) if best.carried.feasible else 0.0
+    holding = holding_report(settings.ends, ends, payload_kg, boundary)
     traj = best.trajectory
     initial_tau = outcome.initial.tau if outcome.initial.tau is not None else np.zeros_like(guess.q)
     return PayloadResult(
         status=status,
         message=message,
-        payload_kg=float(best.payload_kg) if best.carried.feasible else 0.0,
+        payload_kg=payload_kg,
         payload_before_kg=float(before.payload_kg) if before.feasible else 0.0,
         t=traj.t.copy(),
         q=traj.q.copy(),
@@ -339,4 +368,5 @@ def solve(
         joint_names=list(robot.joint_names),
         version=__version__,
         shortest_feasible_duration_s=None if search is None else search.duration_s,
+        holding=holding,
     )

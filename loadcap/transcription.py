@@ -37,6 +37,11 @@ the boundary states::
     hard goal:  q_{K-1} = q_goal, v_{K-1} = v_goal
     soft goal:  -e_q <= q_{K-1} - q_goal <= e_q,  -e_v <= v_{K-1} - v_goal <= e_v
 
+with the trapezoid, the middle Bernstein control points of the quadratic ``q`` and ``v`` of
+each interval (:func:`range_control_rows`, :func:`speed_control_rows`; exact rows)::
+
+    lower <= q_k + h/2 v_k <= upper,   (c_v/rhs) (v_k + h/2 a_k) <= 1  [speed-only rows]
+
 and the bounds: joint ranges ``lower <= q_k <= upper``, ``m >= 0``, ``e, s >= 0`` and the
 trust region ``|dq| <= r S_q``, ``|dv| <= r S_q/T``, ``|da| <= r S_q/T^2``,
 ``|dm| <= r max(m^0, S_m)`` (see :mod:`loadcap.ilp` for the scales).
@@ -54,6 +59,7 @@ import scipy.sparse as sp
 from qpsolvers import Problem
 
 from .actuators import ActuatorModel
+from .capacity import speed_only_rows
 from .dynamics.pinocchio_ import Linearisation
 from .trajectory import CheckPoints, Trajectory, check_points
 
@@ -375,6 +381,130 @@ def midpoint_range_rows(
     )
 
 
+def holding_rows(
+    layout: Layout, payload_kg: float, g: np.ndarray, s: np.ndarray
+) -> tuple[sp.csr_matrix, np.ndarray]:
+    """Rows of holding the payload at rest, ``s dm <= 1 - g - s m^0``, on the mass column.
+
+    ``g, s`` are ``(P, r, n)``; rows whose use does not depend on the payload are left out
+    (a pose the arm cannot hold even empty is refused before the loop starts).
+    """
+    g, s = g.reshape(-1), s.reshape(-1)
+    keep = np.abs(s) > 1e-14
+    count = int(keep.sum())
+    G = sp.csr_matrix(
+        (s[keep], (np.arange(count), np.zeros(count, dtype=int))), shape=(count, layout.size)
+    )
+    # an iterate a hair over a holding row (round-off) must keep d = 0 feasible
+    return G, np.maximum(1.0 - g[keep] - s[keep] * payload_kg, 0.0)
+
+
+def _empty_rows(layout: Layout) -> tuple[sp.csr_matrix, np.ndarray]:
+    return sp.csr_matrix((0, layout.size)), np.zeros(0)
+
+
+def speed_control_rows(
+    layout: Layout, trajectory: Trajectory, actuators: ActuatorModel
+) -> tuple[sp.csr_matrix, np.ndarray]:
+    """The speed-only actuator rows at the middle Bernstein control point of every interval.
+
+    With the trapezoid the rate between nodes ``k`` and ``k+1`` is the quadratic
+    ``v(s) = v_k + a_k s + (a_{k+1} - a_k) s^2 / (2 h)``, ``s`` in ``[0, h]``, whose Bernstein
+    control points are ``v_k``, ``b_k = v_k + h a_k / 2`` and ``v_{k+1}``; the curve lies in
+    their convex hull.  A row that involves the speed alone (``c_tau = 0``, e.g. the box
+    model's ``|qdot| <= velocity``) then holds on the whole interval when it holds at the
+    nodes and at ``b_k``, which is linear in the variables: the rows
+
+        (c_v / rhs) (b_k + dv_k + h/2 da_k) <= 1    [+ s_k,i of node k when restoring]
+
+    are exact, no linearisation.  Rows that mix torque and speed keep the check points.
+    Euler's rate is linear between nodes (the nodes suffice): no rows.
+
+    Returns
+    -------
+    G : sparse ((K-1) P, size), P the (row, joint) pairs with ``c_tau = 0 != c_v``
+    h : ((K-1) P,) array
+        ``1 - use`` at ``b_k``; outside restoration clipped at 0, so that an iterate a
+        hair over (round-off) keeps ``d = 0`` feasible.
+    """
+    K, n = layout.nodes, layout.n
+    _, i_idx, coef = speed_only_rows(actuators)  # (P,) each
+    if trajectory.scheme != "trapezoid" or K < 2 or i_idx.size == 0:
+        return _empty_rows(layout)
+    P = i_idx.size
+    step = trajectory.step
+    control = trajectory.v[:-1] + 0.5 * step * trajectory.a[:-1]  # (K-1, n)
+    use = coef[None, :] * control[:, i_idx]  # (K-1, P)
+    row = np.arange((K - 1) * P).reshape(K - 1, P)
+    k2 = np.broadcast_to(np.arange(K - 1)[:, None], (K - 1, P))
+    i2 = np.broadcast_to(i_idx[None, :], (K - 1, P))
+    c2 = np.broadcast_to(coef[None, :], (K - 1, P))
+    rows = [row, row]
+    cols = [layout.v(k2, i2), layout.a(k2, i2)]
+    vals = [c2, 0.5 * step * c2]
+    if layout.restoration:
+        rows.append(row)
+        cols.append(layout.s_start + k2 * n + i2)  # node k's slack (check point k)
+        vals.append(-np.ones((K - 1, P)))
+    G = sp.csr_matrix(
+        (
+            np.concatenate([x.reshape(-1) for x in vals]),
+            (
+                np.concatenate([x.reshape(-1) for x in rows]),
+                np.concatenate([x.reshape(-1) for x in cols]),
+            ),
+        ),
+        shape=(row.size, layout.size),
+    )
+    h = (1.0 - use).reshape(-1)
+    return G, (h if layout.restoration else np.maximum(h, 0.0))
+
+
+def range_control_rows(
+    layout: Layout, trajectory: Trajectory, boundary: Boundary
+) -> tuple[sp.csr_matrix, np.ndarray]:
+    """Joint ranges at the middle Bernstein control point of every interval (trapezoid).
+
+    The trapezoid's position between nodes is the quadratic
+    ``q(s) = q_k + v_k s + (v_{k+1} - v_k) s^2 / (2 h)`` with control points ``q_k``,
+    ``q_k + h v_k / 2``, ``q_{k+1}``: with the nodes' ranges (bounds of the LP), the rows
+    ``lower <= q_k + dq_k + h/2 (v_k + dv_k) <= upper`` keep the whole curve in range.
+    They subsume the midpoint ranges (the midpoint is a convex combination of the three
+    control points).  Euler's position is linear between nodes: no rows.  Only joints
+    with a finite range.
+
+    Returns
+    -------
+    G : sparse (2 (K-1) F, size), upper rows then lower rows, F the joints with a range
+    h : (2 (K-1) F,) array, rad (m), clipped at 0 (an iterate a hair outside keeps d = 0)
+    """
+    K = layout.nodes
+    finite = np.flatnonzero(np.isfinite(boundary.lower) & np.isfinite(boundary.upper))
+    if trajectory.scheme != "trapezoid" or K < 2 or finite.size == 0:
+        return _empty_rows(layout)
+    F = finite.size
+    step = trajectory.step
+    control = (trajectory.q[:-1] + 0.5 * step * trajectory.v[:-1])[:, finite]  # (K-1, F)
+    row = np.arange((K - 1) * F).reshape(K - 1, F)
+    k2 = np.broadcast_to(np.arange(K - 1)[:, None], (K - 1, F))
+    i2 = np.broadcast_to(finite[None, :], (K - 1, F))
+    upper_rows = sp.csr_matrix(
+        (
+            np.concatenate([np.ones(row.size), np.full(row.size, 0.5 * step)]),
+            (
+                np.concatenate([row.reshape(-1), row.reshape(-1)]),
+                np.concatenate([layout.q(k2, i2).reshape(-1), layout.v(k2, i2).reshape(-1)]),
+            ),
+        ),
+        shape=(row.size, layout.size),
+    )
+    h_upper = (boundary.upper[finite][None, :] - control).reshape(-1)
+    h_lower = (control - boundary.lower[finite][None, :]).reshape(-1)
+    return sp.vstack([upper_rows, -upper_rows], format="csr"), np.maximum(
+        np.concatenate([h_upper, h_lower]), 0.0
+    )
+
+
 def torque_rows(layout: Layout, lin: Linearisation, points: CheckPoints) -> sp.csr_matrix:
     """Equality rows ``dtau_c - D_c . d(state_c) - w_c dm = 0`` tying the torque columns to
     the linearised inverse dynamics at every check point (C n rows)."""
@@ -417,6 +547,7 @@ def build_lp(
     step_penalty: float = 0.0,
     points: CheckPoints | None = None,
     proximal: float = 0.0,
+    holding: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Problem:
     """Assemble the LP in the step ``d`` about ``(trajectory, payload_kg)``.
 
@@ -447,6 +578,10 @@ def build_lp(
         step of the positions, rates and accelerations (0, the default: a pure LP with
         ``P = 0``).  It makes the subproblem a QP that prefers short steps along
         directions of little gain; at a stationary point the step and the term vanish.
+    holding : ((P, r, n), (P, r, n)) arrays, optional
+        ``g, s`` of the poses where the payload is held at rest
+        (:func:`loadcap.holding.holding_coefficients`): rows ``s dm <= 1 - g - s m^0`` on
+        the mass column alone (exact: the poses are fixed).
 
     Returns
     -------
@@ -486,10 +621,19 @@ def build_lp(
                 vals = np.concatenate([np.full(n, sign), -np.ones(n)])
                 G_parts.append(sp.csr_matrix((vals, (rows, cols)), shape=(n, layout.size)))
                 h_parts.append(-sign * (value - target))
-    if points.count > K:
-        G_range, h_range = midpoint_range_rows(layout, trajectory, points, boundary)
-        G_parts.append(G_range)
-        h_parts.append(h_range)
+    # q and v are quadratic between the trapezoid's nodes: the middle Bernstein control
+    # points bound the ranges and the speed-only rows on the whole interval (exact rows;
+    # they subsume the midpoint ranges, and euler's linear q needs only the nodes)
+    for G_ctl, h_ctl in (
+        range_control_rows(layout, trajectory, boundary),
+        speed_control_rows(layout, trajectory, actuators),
+    ):
+        G_parts.append(G_ctl)
+        h_parts.append(h_ctl)
+    if holding is not None and holding[0].size:
+        G_hold, h_hold = holding_rows(layout, payload_kg, *holding)
+        G_parts.append(G_hold)
+        h_parts.append(h_hold)
     if layout.damped:
         j = np.arange(layout.block)
         a_cols = 1 + 2 * layout.block + j

@@ -402,6 +402,8 @@ def _row(point: Point, spec: SweepSpec, outcome: dict, warm_from: int | None = N
         dense_use_max=float(outcome.get("dense_use_max", math.nan)),
         time_s=float(outcome.get("time_s", math.nan)),
         warm_from=warm_from,
+        holding_kg=float(outcome.get("holding_kg", math.nan)),
+        limited_by=str(outcome.get("limited_by", "")),
         message=" ".join(str(outcome.get("message", "")).split()),
     )
     return row

@@ -13,6 +13,9 @@ Columns, in this order (the CSV header)::
     dense_use_max         verification: largest limit use on the dense grid
     time_s                wall-clock time of the point in its worker, s
     warm_from             the point whose solution started this one (empty: cold start)
+    holding_kg            the smallest static payload of the ends held at rest (kg): what the
+                          arm can hold still at the start and goal (empty: no end at rest)
+    limited_by            what caps the payload: "the motion" or "holding at the goal", ...
     <info>                what follows from the parameters: com_x_m ... or the goal's joint
                           coordinates goal_<joint>_rad and ik_error_m
     message               the status in words (why a point failed)
@@ -47,10 +50,12 @@ RESULT_COLUMNS = (
     "dense_use_max",
     "time_s",
     "warm_from",
+    "holding_kg",
+    "limited_by",
 )
 #: statuses of points that were never solved
 NOT_SOLVED = ("unreachable", "error")
-_TEXT_COLUMNS = {"status", "message", "axis"}
+_TEXT_COLUMNS = {"status", "message", "axis", "limited_by"}
 _INT_COLUMNS = {"point", "iterations", "warm_from"}
 KINDS = ("duration", "com_offset", "goals")
 
@@ -181,12 +186,48 @@ class SweepTable:
                 f"({_mean(lps['mean_warm'])} LPs each)"
             )
             lines.append(text)
+        if self.kind == "duration":
+            lines.append(self.knee_line())
         if math.isfinite(self.wall_time_s):
             cpu = sum(r["time_s"] for r in self.rows if _finite(r.get("time_s")))
             lines.append(
                 f"time: {self.wall_time_s:.1f} s wall clock, {cpu:.1f} s summed over the points"
             )
         return "\n".join(lines)
+
+    def knee(self) -> tuple[float, float]:
+        """The knee of a payload-duration curve: the shortest swept duration (s) that moves
+        the full holding payload (converged, capped by holding rather than by the motion),
+        and that payload (kg); NaNs when no swept duration reaches it."""
+        reached = [
+            row
+            for row in self.converged
+            if str(row.get("limited_by") or "").startswith("holding")
+            and _finite(row.get("duration_s"))
+        ]
+        if not reached:
+            return math.nan, math.nan
+        first = min(reached, key=lambda row: float(row["duration_s"]))
+        return float(first["duration_s"]), float(first["payload_kg"])
+
+    def knee_line(self) -> str:
+        """The summary's sentence on the knee (see :meth:`knee`)."""
+        duration, payload = self.knee()
+        if math.isnan(duration):
+            return (
+                "knee: no swept duration moves the full holding payload (every answer is "
+                "capped by the motion); sweep longer durations"
+            )
+        shorter = [
+            float(row["duration_s"])
+            for row in self.converged
+            if _finite(row.get("duration_s")) and float(row["duration_s"]) < duration
+        ]
+        below = f", {max(shorter):.4g} s does not" if shorter else ""
+        return (
+            f"knee: {duration:.4g} s is the shortest swept duration that moves the full holding "
+            f"payload ({payload:.4g} kg){below}"
+        )
 
     def to_text(self) -> str:
         """The table as aligned text (parameters, payload, status, LPs, time), for stdout."""
@@ -261,7 +302,7 @@ def split_header(header: Sequence[str], where: str) -> tuple[list[str], list[str
             f"{where}: not a loadcap sweep table (the header needs point, ..., "
             f"{', '.join(RESULT_COLUMNS)}, ..., message; missing: {', '.join(missing) or '-'})"
         )
-    first, last = header.index("payload_kg"), header.index("warm_from")
+    first, last = header.index("payload_kg"), header.index(RESULT_COLUMNS[-1])
     if header[first : last + 1] != list(RESULT_COLUMNS):
         raise InputError(f"{where}: the columns {', '.join(RESULT_COLUMNS)} must follow each other")
     parameters = header[1:first]

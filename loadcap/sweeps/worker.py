@@ -129,6 +129,8 @@ def solve_point(job: Job) -> dict:
         "iterations": 0,
         "correction_max": math.nan,
         "dense_use_max": math.nan,
+        "holding_kg": math.nan,
+        "limited_by": "",
         "warm": False,
         "trajectory": None,
     }
@@ -154,6 +156,8 @@ def solve_point(job: Job) -> dict:
             iterations=result.iterations,
             correction_max=_number(verification.get("correction_max")),
             dense_use_max=_number(verification.get("dense_use_max")),
+            holding_kg=holding_kg(result.holding),
+            limited_by=(result.holding or {}).get("limited_by", ""),
             warm=initial is not None,
             trajectory=None
             if result.status == "infeasible"
@@ -167,6 +171,16 @@ def solve_point(job: Job) -> dict:
         )
     out["time_s"] = time.perf_counter() - clock
     return out
+
+
+def holding_kg(holding: dict) -> float:
+    """Smallest static payload (kg) of the ends at rest in a result's ``holding`` entry."""
+    values = [
+        end.get("payload_kg")
+        for end in (holding.get("start") or {}, holding.get("goal") or {})
+        if end.get("at_rest", True) and end.get("payload_kg") is not None
+    ]
+    return float(min(values)) if values else math.nan
 
 
 def _number(x) -> float:
