@@ -1,0 +1,423 @@
+"""loadcap against an independent CasADi + IPOPT transcription of the same problem.
+
+For each task (the shipped seed, UR5 and Panda tasks and further example-robot-data arms and
+motions: 6 and 7 DOF, continuous joints, a pose held with start == goal), in one run:
+
+* loadcap as a user runs it: ``loadcap solve TASK.toml --out result.json`` in a fresh
+  process (the task written to a temporary file), timed from the outside (whole process:
+  interpreter start, imports, robot loading, solve, verification, JSON); from the JSON its
+  in-process time (``timing_s["total"]``), the number of subproblems, the payload, the
+  status and the final grid (nodes).
+* IPOPT on the same nodes, limits at the nodes and the midpoints (what loadcap enforces):
+  payload, iterations, wall time (building the CasADi expressions and the solver, and
+  solving; in this process, CasADi already imported); and IPOPT with the limits at the
+  nodes only (what an expert would write first): time and payload.  See
+  ``benchmarks/_ipopt.py`` for the NLP and the options (tol 1e-8, MUMPS, exact Hessian).
+* the ratios loadcap payload / IPOPT payload (nodes and midpoints, the same problem) and
+  loadcap whole process / IPOPT nodes-only wall time.
+
+Two formulations: *held ends* (loadcap's default ``ends = "held"``: the payload also held at
+rest at the start and the goal) for every task, and the *classic* one (``ends = "free"``)
+as a second table for the tasks where IPOPT's optima of the two differ (elsewhere the static
+checks do not bind and the answers coincide).  When the installed loadcap has no ``ends``
+setting it solves the classic problem only, and the table says so.
+
+The machine is shared: times are wall-clock times of single runs under whatever load there
+was (the load average is printed), ratios are measured in the same run.
+
+Run ``python benchmarks/vs_ipopt.py [--quick]`` from the repository root (needs the
+``bench`` extra: ``pip install -e .[bench]``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _common import (  # noqa: E402
+    PANDA_TASK,
+    ROOT,
+    SEED_TASK,
+    UR5_TASK,
+    Column,
+    Report,
+    command,
+    fmt_g,
+)
+from _common import parse_args as _parse_args  # noqa: E402
+from _ipopt import Formulation, IpoptResult, solve_ipopt  # noqa: E402
+
+import loadcap  # noqa: E402
+
+#: the command a user runs (the venv's entry point when there is one)
+LOADCAP = ROOT / ".venv" / "bin" / "loadcap"
+#: relative payload difference below which the two formulations count as the same answer
+SAME_ANSWER = 1e-6
+PANDA_LOCKED = {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}
+
+
+@dataclass
+class Case:
+    """One row: a label and how to build its task (``nodes`` overrides the task's)."""
+
+    label: str
+    build: Callable[[], loadcap.Task]
+    nodes: int | None = None
+
+    def task(self) -> loadcap.Task:
+        task = self.build()
+        return task if self.nodes is None else task.with_settings(nodes=self.nodes)
+
+
+def _from_file(path: Path) -> Callable[[], loadcap.Task]:
+    return lambda: loadcap.load_task(path)
+
+
+def _from_dict(data: dict) -> Callable[[], loadcap.Task]:
+    return lambda: loadcap.task_from_dict(data, base_dir=ROOT)
+
+
+def _quick_form(robot: str, frame: str | None, start_deg, goal_deg, duration: float, **kw):
+    """A task as the quick form builds it: box limits from the URDF, point payload."""
+    robot_t: dict = {"name": robot}
+    if frame is not None:
+        robot_t["payload_frame"] = frame
+    if kw.get("locked"):
+        robot_t["locked_joints"] = kw["locked"]
+    return _from_dict(
+        {
+            "name": kw.get("name", robot),
+            "robot": robot_t,
+            "actuators": {"model": "box"},
+            "motion": {
+                "start_deg": list(start_deg),
+                "goal_deg": list(goal_deg),
+                "duration_s": duration,
+            },
+        }
+    )
+
+
+UR5_POSE = (0.0, -100.0, 100.0, -90.0, -90.0, 0.0)
+
+CASES = (
+    Case("seed (3, linear motors)", _from_file(SEED_TASK)),
+    Case("UR5 pick-and-place (6)", _from_file(UR5_TASK)),
+    Case("Panda transfer (7)", _from_file(PANDA_TASK)),
+    Case(
+        "UR10 transfer (6)",
+        _quick_form("ur10", "tool0", (0, -90, 90, -90, -90, 0), (90, -60, 60, -90, -90, 0), 1.5),
+    ),
+    Case(
+        "Kinova, 3 continuous joints (6)",
+        _quick_form(
+            "kinova",
+            "j2s6s200_end_effector",
+            (0, 180, 90, 0, 180, 0),
+            (90, 150, 60, 45, 150, 90),
+            4.0,
+        ),
+    ),
+    Case(
+        "xArm7 transfer (7)",
+        _quick_form("xarm7", "link_eef", (0, 0, 0, 90, 0, 90, 0), (90, 30, 0, 60, 0, 60, 0), 1.2),
+    ),
+    Case(
+        "Panda lift (7)",
+        _quick_form(
+            "panda",
+            "panda_hand_tcp",
+            (0, -20, 0, -130, 0, 110, 45),
+            (0, 20, 0, -90, 0, 110, 45),
+            1.0,
+            locked=PANDA_LOCKED,
+        ),
+    ),
+    Case("UR5 holding a pose, 1 s (6)", _quick_form("ur5", "tool0", UR5_POSE, UR5_POSE, 1.0), 20),
+)
+QUICK_CASES = (
+    dataclasses.replace(CASES[0], nodes=20),
+    dataclasses.replace(CASES[-1], nodes=10),
+)
+FORMULATIONS = {"held": True, "classic": False}
+
+
+# ---------------------------------------------------------------------- loadcap
+def loadcap_has_ends() -> bool:
+    """Whether the installed loadcap has the ``ends`` setting (held / free ends)."""
+    return "ends" in {f.name for f in dataclasses.fields(loadcap.SolverSettings)}
+
+
+def toml_text(data: dict) -> str:
+    """A task dict as TOML (tables of numbers, strings, booleans and nested lists)."""
+
+    def value(x) -> str:
+        if isinstance(x, bool):
+            return "true" if x else "false"
+        if isinstance(x, (int, np.integer)):
+            return str(int(x))
+        if isinstance(x, (float, np.floating)):
+            return "inf" if x == math.inf else "-inf" if x == -math.inf else repr(float(x))
+        if isinstance(x, str):
+            return json.dumps(x)
+        if isinstance(x, dict):
+            return "{ " + ", ".join(f"{json.dumps(k)} = {value(v)}" for k, v in x.items()) + " }"
+        return "[" + ", ".join(value(v) for v in x) + "]"
+
+    lines = []
+    for key, item in data.items():
+        if not isinstance(item, dict) and item is not None:
+            lines.append(f"{key} = {value(item)}")
+    for key, item in data.items():
+        if isinstance(item, dict):
+            lines.append(f"\n[{key}]")
+            lines += [f"{k} = {value(v)}" for k, v in item.items() if v is not None]
+    return "\n".join(lines) + "\n"
+
+
+def run_loadcap(task: loadcap.Task, held: bool | None, workdir: Path) -> dict:
+    """Solve ``task`` with the ``loadcap`` command in a fresh process; what the row needs.
+
+    ``held`` sets ``ends`` (None: leave loadcap's default, for a loadcap without it).
+    """
+    data = task.to_dict()
+    if held is not None:
+        data["solver"]["ends"] = "held" if held else "free"
+    tag = "held" if held else "classic"
+    path = workdir / f"{task.name}-{tag}.toml"
+    out = workdir / f"{task.name}-{tag}.json"
+    path.write_text(toml_text(data))
+    exe = str(LOADCAP) if LOADCAP.exists() else "loadcap"
+    clock = time.perf_counter()
+    proc = subprocess.run(
+        [exe, "solve", str(path), "--out", str(out), "--quiet"],
+        capture_output=True,
+        text=True,
+        cwd=workdir,
+    )
+    wall = time.perf_counter() - clock
+    if not out.exists():
+        last = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+        return {"lc_status": f"error (exit {proc.returncode}): {last}", "lc_wall": wall}
+    result = json.loads(out.read_text())
+    grids = result.get("grids")
+    nodes = len(result["t"])
+    return {
+        "lc_status": result["status"],
+        "lc_payload": result["payload_kg"],
+        "lc_subproblems": result.get("iterations", len(result.get("history", []))),
+        "lc_wall": wall,
+        "lc_inproc": result.get("timing_s", {}).get("total"),
+        "lc_grid": "->".join(str(g) for g in grids) if grids else str(nodes),
+    }
+
+
+# ---------------------------------------------------------------------- one row
+def _ipopt_fields(prefix: str, res: IpoptResult) -> dict:
+    return {
+        f"{prefix}_payload": res.payload_kg if res.found else math.nan,
+        f"{prefix}_raw_payload": res.payload_kg,
+        f"{prefix}_status": res.status,
+        f"{prefix}_iterations": res.iterations,
+        f"{prefix}_wall": res.wall_s,
+        f"{prefix}_build": res.build_s,
+        f"{prefix}_solve": res.solve_s,
+        f"{prefix}_violation": res.violation,
+    }
+
+
+def ipopt_row(task: loadcap.Task, held: bool) -> dict:
+    """IPOPT with the limits at nodes and midpoints, and at the nodes only."""
+    row = {}
+    for prefix, midpoints in (("mid", True), ("nodes", False)):
+        res = solve_ipopt(task, Formulation(midpoints=midpoints, held_ends=held))
+        row.update(_ipopt_fields(prefix, res))
+    return row
+
+
+def ratios(row: dict) -> dict:
+    def div(a, b):
+        if a is None or b is None or not (math.isfinite(a) and math.isfinite(b)) or b == 0:
+            return math.nan
+        return a / b
+
+    return {
+        "payload_ratio": div(row.get("lc_payload"), row.get("mid_payload")),
+        "time_ratio": div(row.get("lc_wall"), row.get("nodes_wall")),
+    }
+
+
+def run_case(case: Case, workdir: Path, has_ends: bool) -> dict[str, dict]:
+    """The row of each formulation (``classic`` only where its optimum differs)."""
+    task = case.task()
+    base = {"task": case.label, "dof": task.n, "nodes": task.settings.nodes}
+    rows = {}
+    for name, held in FORMULATIONS.items():
+        row = dict(base, formulation=name)
+        row.update(ipopt_row(task, held))
+        if name == "classic":
+            held_mid = rows["held"]["mid_raw_payload"]
+            if abs(row["mid_raw_payload"] - held_mid) <= SAME_ANSWER * max(1.0, abs(held_mid)):
+                break  # the static checks do not bind: the same problem's answer
+        if has_ends or not held:
+            row.update(run_loadcap(task, held if has_ends else None, workdir))
+        else:
+            row["lc_status"] = "n/a (no ends setting)"
+        row.update(ratios(row))
+        rows[name] = row
+        print(
+            f"  {case.label} [{name}]: loadcap {row.get('lc_status')} "
+            f"{row.get('lc_payload', math.nan):.4g} kg in {row.get('lc_wall', math.nan):.1f} s; "
+            f"IPOPT {row['mid_payload']:.4g} kg in {row['mid_wall']:.1f} s "
+            f"(nodes only {row['nodes_wall']:.1f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
+    return rows
+
+
+# ---------------------------------------------------------------------- tables
+def _ipopt_payload(prefix: str) -> Callable[[dict], str]:
+    """The payload, or the raw one with IPOPT's status when it did not succeed."""
+
+    def fmt(row: dict) -> str:
+        if math.isfinite(row.get(f"{prefix}_payload", math.nan)):
+            return f"{row[f'{prefix}_payload']:.4f}"
+        return f"{row[f'{prefix}_raw_payload']:.4f} ({row[f'{prefix}_status']})"
+
+    return fmt
+
+
+class RowColumn(Column):
+    """A column printed from the whole row."""
+
+    def __init__(self, header: str, key: str, fn: Callable[[dict], str]) -> None:
+        super().__init__(header, key)
+        self.fn = fn
+
+    def text(self, row: dict) -> str:
+        return self.fn(row)
+
+
+COLUMNS = [
+    Column("task", "task"),
+    Column("DOF", "dof"),
+    Column("nodes", "nodes"),
+    Column("loadcap status", "lc_status"),
+    Column("subproblems", "lc_subproblems"),
+    Column("loadcap payload (kg)", "lc_payload", "{:.4f}"),
+    Column("loadcap process (s)", "lc_wall", "{:.1f}"),
+    Column("loadcap in-process (s)", "lc_inproc", "{:.1f}"),
+    Column("final grid", "lc_grid"),
+    RowColumn("IPOPT payload (kg)", "mid_payload", _ipopt_payload("mid")),
+    Column("IPOPT iterations", "mid_iterations"),
+    Column("IPOPT wall (s)", "mid_wall", "{:.1f}"),
+    RowColumn("IPOPT nodes-only payload (kg)", "nodes_payload", _ipopt_payload("nodes")),
+    Column("nodes-only wall (s)", "nodes_wall", "{:.1f}"),
+    Column("payload loadcap/IPOPT", "payload_ratio", "{:.3%}"),
+    Column("time loadcap/nodes-only", "time_ratio", fmt_g(3)),
+]
+CSV_KEYS = [
+    "task",
+    "formulation",
+    "dof",
+    "nodes",
+    "lc_status",
+    "lc_subproblems",
+    "lc_payload",
+    "lc_wall",
+    "lc_inproc",
+    "lc_grid",
+    *(
+        f"{p}_{k}"
+        for p in ("mid", "nodes")
+        for k in ("payload", "raw_payload", "status", "iterations", "wall", "build", "solve")
+    ),
+    "mid_violation",
+    "nodes_violation",
+    "payload_ratio",
+    "time_ratio",
+]
+
+
+def _summary(rows: Sequence[dict]) -> str:
+    """Where the done-criteria of issue 10 stand on these rows."""
+    n = len(rows)
+    converged = sum(r.get("lc_status") == "converged" for r in rows)
+    payload_ok = sum(r.get("payload_ratio", math.nan) >= 0.995 for r in rows)
+    time_ok = sum(r.get("time_ratio", math.nan) <= 1 / 3 for r in rows)
+    return (
+        f"{converged} of {n} rows converged and verified; {payload_ok} of {n} with a payload "
+        f">= 99.5 % of IPOPT's; {time_ok} of {n} with loadcap's whole process <= 1/3 of the "
+        "nodes-only IPOPT wall time."
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parse_args(__doc__.splitlines()[0], argv)
+    cases = QUICK_CASES if args.quick else CASES
+    report = Report("vs_ipopt", args.out, args.quick)
+    has_ends = loadcap_has_ends()
+    import casadi
+
+    report.add("# loadcap against CasADi + IPOPT on the same problem")
+    report.add()
+    report.add(
+        "Each row in one run: loadcap (`loadcap solve TASK.toml --out result.json`, default "
+        "settings, whole process timed from outside; in-process = `timing_s['total']`) and an "
+        "independent CasADi + IPOPT transcription of the same problem (same nodes, trapezoid, "
+        "the same actuator rows and ranges at the nodes and the interval midpoints, speed-only "
+        "rows also at each interval's Bernstein control point `v_k + h a_k / 2`; IPOPT tol "
+        "1e-8, MUMPS, exact Hessian, started from loadcap's quintic with m = 0). IPOPT wall = "
+        "building the CasADi expressions and solver (`expand`) + solving, in this process. "
+        "*Nodes-only*: IPOPT with the limits at the nodes only. payload ratio = loadcap / IPOPT "
+        "(nodes and midpoints); time ratio = loadcap whole process / IPOPT nodes-only wall. "
+        "An IPOPT payload is shown with its status when IPOPT did not succeed or its answer "
+        "violates a constraint by more than 1e-6."
+    )
+    report.add()
+    report.add(
+        f"CasADi {casadi.__version__}; loadcap {'has' if has_ends else 'has no'} `ends` setting."
+    )
+    report.add()
+    held_rows, classic_rows = [], []
+    with tempfile.TemporaryDirectory(prefix="vs_ipopt.") as tmp:
+        for case in cases:
+            rows = run_case(case, Path(tmp), has_ends)
+            held_rows.append(rows["held"])
+            if "classic" in rows:
+                classic_rows.append(rows["classic"])
+    report.add("## Held ends (loadcap's default: the payload held at rest at start and goal)")
+    report.add()
+    report.table(COLUMNS, held_rows, csv_name="held", csv_keys=CSV_KEYS)
+    report.add()
+    report.add(_summary(held_rows))
+    report.add()
+    report.add("## Classic formulation (free ends), where its optimum differs")
+    report.add()
+    if classic_rows:
+        report.table(COLUMNS, classic_rows, csv_name="classic", csv_keys=CSV_KEYS)
+    else:
+        report.add("None of these tasks: the static checks at the ends do not bind.")
+    same = [r["task"] for r in held_rows if r["task"] not in {c["task"] for c in classic_rows}]
+    if same:
+        report.add()
+        report.add(f"Same optimum in both formulations: {', '.join(same)}.")
+    report.finish(command("vs_ipopt.py", argv))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
