@@ -131,8 +131,9 @@ def test_build_lp_structure(seed):
     n = 3
     assert problem.P.nnz == 0 and problem.P.shape == (layout.size, layout.size)
     assert problem.q[0] == -1.0 and np.count_nonzero(problem.q) == 1
-    # rows: 4 torque-speed rows per joint and node; equalities: scheme + start + goal
-    assert problem.G.shape == (K * 4 * n, layout.size)
+    # rows: 4 torque-speed rows per joint and node, and the ranges (upper, lower) at each
+    # interval's middle control point; equalities: scheme + start + goal
+    assert problem.G.shape == (K * 4 * n + 2 * (K - 1) * n, layout.size)
     assert problem.A.shape == (2 * n * (K - 1) + 4 * n, layout.size)
     # d = 0 is feasible: the guess meets the scheme, the boundary states and every limit
     assert np.abs(problem.b).max() < 1e-9
