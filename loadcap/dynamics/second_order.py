@@ -37,14 +37,19 @@ the Lagrangian term is ``L(x) = lam . tau(x; m)``.  Its Hessian blocks
     ``O(eps / h)``: about ``1e-10`` relative to the block's largest entry on the seed arm, a
     UR5 and a Panda (measured in ``tests/test_second_order.py``, asserted at ``1e-8``).
 
-"Exact" means to rounding: the tests find ``1e-12`` relative to each block's scale.  The
-q-q block of the Lagrangian Hessian is a second derivative in ``theta`` of a function that
-Pinocchio computes on the configuration ``(cos theta, sin theta)`` of a continuous joint;
-every joint's group (SO(2) or R) is abelian, so the derivative along its tangent is the
-partial derivative in ``theta`` and the blocks are the Hessian in ``theta``.
+"Exact" means to rounding: against fourth-order differences of the first derivatives the
+tests find <= 3e-12 of the Hessian's largest entry.  For a continuous joint Pinocchio works
+on ``(cos theta, sin theta)``; every joint's group (SO(2) or R) is abelian, so the
+derivative along its tangent is the partial derivative in ``theta``, and all blocks are the
+Hessian in the one-per-DOF coordinates ``theta`` that the LP's columns hold.
 
 Cost per check point: ``4 n + 1`` calls of ``computeRNEADerivatives`` (``2 n`` for q-q,
-``2 n`` for q-v and v-v, one for q-a); :func:`payload_gradient` needs one.
+``2 n`` for q-v and v-v, one for q-a); :func:`payload_gradient` needs one.  Measured (CPU
+time, min of 7 runs over 100 random check points, a shared 2-core machine): seed arm
+(n = 3) 64 us, UR5 (n = 6) 147 us, Panda with fingers locked (n = 7) 186 us per check
+point for :func:`lagrangian_hessian`; 16-20 us for :func:`payload_gradient`, against
+17-23 us for :meth:`PinocchioDynamics.linearise`.  A UR5 grid of 100 nodes with midpoints
+(199 check points) thus costs ~30 ms a Hessian, a Panda one ~37 ms.
 """
 
 from __future__ import annotations
