@@ -62,11 +62,13 @@ import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from ._version import __version__
 from .errors import InputError, LoadcapError
+
+if TYPE_CHECKING:  # numpy is imported by the functions that use it (start-up time)
+    import numpy as np
 
 EXIT_OK = 0
 EXIT_NOT_SUCCESS = 1
@@ -114,6 +116,8 @@ class _Parser(argparse.ArgumentParser):
 
 def parse_vector(text: str, option: str) -> np.ndarray:
     """``"0,30,30"`` -> ``array([0., 30., 30.])``; a bad token names ``option`` and itself."""
+    import numpy as np
+
     tokens = [tok.strip() for tok in str(text).split(",")]
     values = []
     for tok in tokens:
@@ -140,6 +144,8 @@ def _per_joint(values: np.ndarray, robot, option: str) -> np.ndarray:
 
 
 def _angles(args, side: str, robot) -> np.ndarray:
+    import numpy as np
+
     deg, rad = getattr(args, f"{side}_deg"), getattr(args, f"{side}_rad")
     if deg is None and rad is None:
         raise InputError(f"the quick form needs --{side}-deg or --{side}-rad")
@@ -205,6 +211,8 @@ def parse_locks(items: Sequence[str] | None) -> dict[str, float]:
 
 def quick_task(args):
     """The :class:`~loadcap.task.Task` of the quick form's options."""
+    import numpy as np
+
     from .actuators import BoxActuators, actuators_from_dict
     from .robot import load_robot
     from .task import Task
@@ -486,6 +494,8 @@ def _fmt(values, unit: str = "") -> str:
 
 def describe_task(task) -> str:
     """A few lines: the task as loadcap read it (SI units, and degrees for angles)."""
+    import numpy as np
+
     robot = task.robot
     rotary = np.array([kind != "prismatic" for kind in robot.joint_kinds])
     lines = [f"task {task.name!r}" + (f": {task.description}" if task.description else "")]
@@ -552,6 +562,8 @@ def _steps(text, option: str) -> int:
 
 
 def _values(low: float, high: float, steps: int, option: str) -> np.ndarray:
+    import numpy as np
+
     if steps > 1 and not low < high:
         raise InputError(f"{option}: FROM ({low:g}) must be below TO ({high:g})")
     return np.linspace(low, high, steps) if steps > 1 else np.array([low])
@@ -560,6 +572,8 @@ def _values(low: float, high: float, steps: int, option: str) -> np.ndarray:
 def parse_goal_grid(items: Sequence[str], robot) -> dict[str, np.ndarray]:
     """``["x=0.3:0.6:7", "y=-0.2:0.2:5"]`` -> ``{"x": [...], "y": [...]}`` (m); a joint name
     takes degrees (metres for a prismatic joint), returned in rad (m)."""
+    import numpy as np
+
     grid: dict[str, np.ndarray] = {}
     for item in items:
         name, sep, spec = item.partition("=")

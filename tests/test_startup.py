@@ -7,6 +7,7 @@ re-exports of :mod:`loadcap` are checked against the submodules that define the 
 
 from __future__ import annotations
 
+import ast
 import importlib
 import importlib.util
 import json
@@ -83,11 +84,15 @@ print(json.dumps({
 """
 
 
-def fresh(code: str, *args: str) -> dict:
-    """Run ``code`` in a new interpreter, then report the modules it imported."""
+def fresh(code: str, *args: str, heavy: tuple[str, ...] = HEAVY) -> dict:
+    """Run ``code`` in a new interpreter, then report the modules it imported.
+
+    ``heavy``: the top-level packages reported under ``"heavy"``; ``args``: the script's
+    ``sys.argv[2:]``.
+    """
     script = "\n".join([code, REPORT])
     done = subprocess.run(
-        [sys.executable, "-c", script, json.dumps(HEAVY), *args],
+        [sys.executable, "-c", script, json.dumps(heavy), *args],
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -124,8 +129,8 @@ assert {expect!r} in out.getvalue(), out.getvalue()
     ],
 )
 def test_cli_help_imports_nothing_heavy(argv, expect):
-    seen = fresh(CLI.format(expect=expect), *argv)
-    assert seen["heavy"] == []
+    seen = fresh(CLI.format(expect=expect), *argv, heavy=(*HEAVY, "numpy"))
+    assert seen["heavy"] == []  # not even numpy: the parser needs none of it
     # the parser is built from the light modules only
     assert {"loadcap.cli", "loadcap.settings"} <= set(seen["loadcap"])
     assert not {"loadcap.solve", "loadcap.robot", "loadcap.plots"} & set(seen["loadcap"])
@@ -138,6 +143,40 @@ def test_cli_robots_imports_no_plotting_and_no_solver():
     imported = {m.split(".")[0] for m in seen["heavy"]}
     assert "pinocchio" in imported  # the report can see an import: the robot module's
     assert not imported & {"matplotlib", "scipy", "qpsolvers", "yourdfpy", "trimesh", "dask"}
+
+
+def test_cli_functions_that_use_numpy_import_it():
+    """cli.py imports numpy only under TYPE_CHECKING: a function using ``np`` imports it."""
+    tree = ast.parse((ROOT / "loadcap" / "cli.py").read_text())
+    top = {
+        alias.asname or alias.name
+        for node in tree.body
+        if isinstance(node, (ast.Import, ast.ImportFrom))
+        for alias in node.names
+    }
+    assert "np" not in top  # else the test below has nothing to check
+    missing = []
+    for node in ast.walk(tree):
+        if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            continue
+        body = [n for statement in node.body for n in ast.walk(statement)]
+        uses = any(isinstance(n, ast.Name) and n.id == "np" for n in body)
+        imports = any(
+            isinstance(n, ast.Import) and any((a.asname or a.name) == "np" for a in n.names)
+            for n in body
+        )
+        if uses and not imports:
+            missing.append(node.name)
+    # nested functions see their enclosing function's import
+    nested = {
+        inner.name
+        for outer in ast.walk(tree)
+        if isinstance(outer, ast.FunctionDef)
+        for statement in outer.body
+        for inner in ast.walk(statement)
+        if isinstance(inner, ast.FunctionDef)
+    }
+    assert [name for name in missing if name not in nested] == []
 
 
 def test_all_lists_the_public_names_of_before():
