@@ -54,6 +54,8 @@ point for :func:`lagrangian_hessian`; 16-20 us for :func:`payload_gradient`, aga
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import pinocchio as pin
 import scipy.sparse as sp
@@ -61,6 +63,9 @@ import scipy.sparse as sp
 from ..errors import InputError
 from ..trajectory import CheckPoints
 from .pinocchio_ import PinocchioDynamics, _as_nodes
+
+if TYPE_CHECKING:  # transcription imports the dynamics: no import at run time
+    from ..transcription import Layout
 
 #: Step of the central differences of the q-q block, rad (m for prismatic joints).
 #: Truncation ``h^2 / 6 |d^3 L|`` and rounding ``eps |dL| / h`` balance near
@@ -226,7 +231,7 @@ def payload_gradient(
     return out
 
 
-def stencil_matrix(layout, points: CheckPoints) -> sp.csr_matrix:
+def stencil_matrix(layout: Layout, points: CheckPoints) -> sp.csr_matrix:
     """``S`` ``(3 n C, layout.size)``: the check points' states from the LP's columns.
 
     Row ``3 n c + (kind) n + i`` is ``q, v`` or ``a`` (kind 0, 1, 2) of joint ``i`` at check
@@ -250,7 +255,7 @@ def stencil_matrix(layout, points: CheckPoints) -> sp.csr_matrix:
 
 
 def stencil_hessian(
-    layout,
+    layout: Layout,
     points: CheckPoints,
     H: np.ndarray,
     Hm: np.ndarray | None = None,
