@@ -184,6 +184,9 @@ def test_all_lists_the_public_names_of_before():
     assert len(loadcap.__all__) == len(PUBLIC)
     assert set(loadcap.__all__) == {*loadcap._EXPORTS, "__version__"}
     assert set(loadcap.__all__) <= set(dir(loadcap))
+    namespace: dict = {}
+    exec("from loadcap import *", namespace)
+    assert PUBLIC <= set(namespace)
 
 
 @pytest.mark.parametrize("name", sorted(PUBLIC - {"__version__"}))
