@@ -758,7 +758,11 @@ def build_parser() -> argparse.ArgumentParser:
     src = q.add_mutually_exclusive_group()
     src.add_argument("--robot", metavar="NAME", help="example-robot-data name (loadcap robots)")
     src.add_argument("--urdf", metavar="FILE", help="URDF file")
-    q.add_argument("--frame", metavar="NAME", help="payload frame (default: the last frame)")
+    q.add_argument(
+        "--frame",
+        metavar="NAME",
+        help="payload frame (default: the tip of the chain, when it has a single one)",
+    )
     for side in ("start", "goal"):
         grp = q.add_mutually_exclusive_group()
         grp.add_argument(f"--{side}-deg", metavar="V,...", help=f"{side} angles, deg (m)")

@@ -135,11 +135,7 @@ class Robot:
 
     def __post_init__(self) -> None:
         self.data = self.model.createData()
-        if not self.model.existFrame(self.payload_frame):
-            raise FrameNotFound(
-                self.payload_frame, [f.name for f in self.model.frames], what="payload frame"
-            )
-        self.payload_frame_id = int(self.model.getFrameId(self.payload_frame))
+        self.payload_frame_id = find_frame(self.model, self.payload_frame, "payload frame")
         frame = self.model.frames[self.payload_frame_id]
         self.payload_joint_id = int(frame.parentJoint)
         if self.payload_joint_id == 0:
@@ -210,10 +206,9 @@ class Robot:
         return self.data.oMf[fid].translation.copy()
 
     def frame_id(self, name: str) -> int:
-        """Pinocchio frame index of ``name``; :class:`FrameNotFound` lists the frames."""
-        if not self.model.existFrame(name):
-            raise FrameNotFound(name, [f.name for f in self.model.frames])
-        return int(self.model.getFrameId(name))
+        """Pinocchio frame index of ``name`` (:func:`find_frame`); :class:`FrameNotFound`
+        lists the frames."""
+        return find_frame(self.model, name)
 
     def check_within_range(self, theta: np.ndarray, what: str, tolerance: float = 1e-9) -> None:
         """Raise :class:`InputError` when ``theta`` leaves the joint ranges."""
@@ -611,6 +606,126 @@ def _check_urdf(path: Path) -> _UrdfCheck:
 
 
 # --------------------------------------------------------------------------------------
+# frames
+# --------------------------------------------------------------------------------------
+
+
+def _frame_type(frame) -> str:
+    return str(frame.type).rsplit(".", 1)[-1]  # "BODY", "FIXED_JOINT", "JOINT", ...
+
+
+def find_frame(model: pin.Model, name: str, what: str = "frame") -> int:
+    """Index of the frame ``name`` in ``model``.
+
+    A URDF link and a fixed joint may share a name (the Z1's ``gripperStator``), which
+    gives two Pinocchio frames, a BODY and a FIXED_JOINT one.  Frames of one name at the
+    same place (same parent joint and placement) are one frame for the payload: the BODY
+    frame is taken.  Frames of one name at different places are resolved to the one BODY
+    frame among them (a payload is carried by a link); with none or several, the name is
+    ambiguous and refused.
+
+    Raises
+    ------
+    FrameNotFound
+        No frame has that name (the message lists the frames).
+    InputError
+        The name is ambiguous (the message lists each frame's type, joint and place).
+    """
+    ids = [i for i, f in enumerate(model.frames) if f.name == name]
+    if not ids:
+        names = list(dict.fromkeys(f.name for f in model.frames))
+        raise FrameNotFound(name, names, what=what)
+    if len(ids) == 1:
+        return ids[0]
+    frames = [model.frames[i] for i in ids]
+    bodies = [i for i in ids if _frame_type(model.frames[i]) == "BODY"]
+    first = frames[0]
+    same_place = all(
+        f.parentJoint == first.parentJoint and f.placement.isApprox(first.placement, 1e-12)
+        for f in frames[1:]
+    )
+    if same_place:
+        return bodies[0] if bodies else ids[0]
+    if len(bodies) == 1:
+        return bodies[0]
+    described = "; ".join(
+        f"{_frame_type(f)} frame on joint {model.names[f.parentJoint]!r} at "
+        f"xyz ({', '.join(f'{x:.4g}' for x in f.placement.translation)}) m"
+        for f in frames
+    )
+    raise InputError(
+        f"{what} {name!r} names {len(ids)} frames at different places ({described}); "
+        "loadcap cannot tell which one is meant: rename one of them in the URDF, or give "
+        "another frame"
+    )
+
+
+def tip_frames(model: pin.Model) -> list[list[str]]:
+    """The tips of the chain: frames on the last joint that no other frame hangs from
+    (leaves of the frame tree, joint frames excluded), grouped by position.
+
+    Frames at the same position relative to the last joint (UR5's ``ee_link`` and
+    ``tool0``) are one tip: a payload at their common origin loads the arm the same.
+    Returns one list of names per position, in the model's frame order.
+    """
+    last = model.njoints - 1
+    parents = {int(f.parentFrame) for f in model.frames}
+    groups: list[tuple[np.ndarray, list[str]]] = []
+    for i, f in enumerate(model.frames):
+        if f.parentJoint != last or i in parents or _frame_type(f) == "JOINT":
+            continue
+        where = np.asarray(f.placement.translation, dtype=float)
+        for position, names in groups:
+            if np.allclose(position, where, rtol=0, atol=1e-9):
+                names.append(f.name)
+                break
+        else:
+            groups.append((where, [f.name]))
+    return [names for _, names in groups]
+
+
+def default_payload_frame(model: pin.Model, where: str = "the model") -> str:
+    """The payload frame when none is given: the chain's single tip (:func:`tip_frames`).
+
+    When several frames sit at that tip, the last of them in the model's order (UR5:
+    ``tool0``).
+
+    Raises
+    ------
+    InputError
+        The chain has several tips at different places (a hand with fingers: Kinova), or
+        its only tip sits at the origin of the last joint, on its axis (an elbow: the double
+        pendulum's last link frame; a gripper joint; a flange): the payload frame must be
+        chosen.  The message lists the candidates.
+    """
+    last = model.njoints - 1
+    tips = tip_frames(model)
+    how = "give the payload frame (--frame NAME; payload_frame= in Python or a task file)"
+    if len(tips) > 1:
+        shown = ", ".join(
+            names[0] + (f" (= {', '.join(names[1:])})" if len(names) > 1 else "") for names in tips
+        )
+        raise InputError(
+            f"{where}: no payload frame given, and the chain ends in {len(tips)} frames at "
+            f"different places on the link of its last joint {model.names[last]!r}: {shown}; "
+            f"{how}"
+        )
+    if tips:
+        fid = find_frame(model, tips[0][-1])
+        if np.linalg.norm(model.frames[fid].placement.translation) > 1e-9:
+            return tips[0][-1]
+    links = [f.name for f in model.frames if f.parentJoint > 0 and _frame_type(f) == "BODY"]
+    last_frame = tips[0][-1] if tips else links[-1] if links else "?"
+    raise InputError(
+        f"{where}: no payload frame given, and the chain has no frame beyond its last joint: "
+        f"its last frame {last_frame!r} sits at the origin of the last joint "
+        f"{model.names[last]!r}, on its axis (an elbow, a gripper joint or a flange: loadcap "
+        f"cannot tell which); {how}; links of the moved chain: "
+        f"{', '.join(dict.fromkeys(links))}"
+    )
+
+
+# --------------------------------------------------------------------------------------
 # load_robot
 # --------------------------------------------------------------------------------------
 
@@ -680,8 +795,10 @@ def load_robot(
     source : str or path
         A URDF file, or an example-robot-data name (``"ur5"``, ``"panda"``, ...).
     payload_frame : str, optional
-        Frame that carries the payload (a link or frame name of the URDF). Default: the
-        last frame of the model (usually the tool).
+        Frame that carries the payload (a link or frame name of the URDF; a name that two
+        frames share is resolved by :func:`find_frame`). Default: the tip of the chain,
+        when it has exactly one (:func:`default_payload_frame`; otherwise an error says
+        which frames are candidates).
     locked_joints : mapping name -> value, or list of names, optional
         Joints that take no part in the motion, held at the given value (rad or m; a list
         means 0).  Required for joints that branch off the arm (e.g. gripper fingers).
@@ -706,6 +823,9 @@ def load_robot(
         A URDF that does not parse, is not a serial fixed-base arm, or has unphysical links.
     FrameNotFound
         ``payload_frame`` is not a frame of the model (the message lists those that are).
+    InputError
+        ``payload_frame`` names several frames at different places, or is not given and
+        the chain has no single tip.
     """
     src = os.fspath(source)
     path = Path(src)
@@ -804,12 +924,9 @@ def load_robot(
             )
 
     # payload frame
-    frame_names = [f.name for f in model.frames]
     if payload_frame is None:
-        payload_frame = model.frames[len(model.frames) - 1].name
-    if not model.existFrame(payload_frame):
-        raise FrameNotFound(payload_frame, frame_names, what="payload frame")
-    fid = model.getFrameId(payload_frame)
+        payload_frame = default_payload_frame(model, urdf_path.name)
+    fid = find_frame(model, payload_frame, "payload frame")
     if model.frames[fid].parentJoint == 0:
         raise InputError(
             f"payload frame {payload_frame!r} is fixed to the base, not on the moved chain; pick a "

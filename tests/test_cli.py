@@ -643,3 +643,31 @@ def test_sigterm_stops_a_sweep_with_the_finished_points(tmp_path):
     assert err.strip().endswith("--resume continues)") and "SIGTERM" in err
     rows = out_file.read_text().splitlines()
     assert rows[0].startswith("point,") and 2 <= len(rows) < 13
+
+
+# ------------------------------------------------------------------ issue 9: frames
+
+
+def test_a_shared_frame_name_is_not_an_internal_error(capsys):
+    argv = [
+        *("solve", "--robot", "z1", "--frame", "gripperStator", "--lock", "jointGripper=0"),
+        *("--start-deg=0,30,-30,0,0,0", "--goal-deg=30,30,-30,0,0,0", "--duration", "1"),
+        *("--nodes", 10, "--max-iterations", 1, "--quiet"),
+    ]
+    code, out, err = run(capsys, *argv)
+    assert code in (0, 1), err
+    assert any(line.split() == ["payload", "frame:", "gripperStator"] for line in out.splitlines())
+
+
+@pytest.mark.parametrize(
+    ("robot", "start", "fragments"),
+    [
+        ("kinova", "0,180,180,0,0,0", ("3 frames", "finger_tip_1", "--frame")),
+        ("double_pendulum", "0,0", ("'link2'", "'joint2'", "axis", "--frame")),
+    ],
+)
+def test_no_single_tip_needs_frame(capsys, robot, start, fragments):
+    argv = ["solve", "--robot", robot, f"--start-deg={start}", f"--goal-deg={start}"]
+    code, out, err = run(capsys, *argv, "--duration", "1")
+    assert code == 2 and out == ""
+    one_error_line(err, *fragments)

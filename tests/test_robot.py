@@ -552,3 +552,69 @@ def test_loaders_of_variants_are_not_taken_for_another_robot():
         found = example_robot(name)
         assert found.note == "" and found.problem == "", (name, found)
         assert found.urdf_path is not None and found.urdf_path.is_file()
+
+
+# --------------------------------------------------------------------------------------
+# frame names shared by two frames, and the default payload frame (issue 9, item 6)
+# --------------------------------------------------------------------------------------
+
+
+def test_a_frame_name_of_a_link_and_a_fixed_joint_is_the_link():
+    # z1.urdf has a link and a fixed joint both named gripperStator (two Pinocchio frames)
+    robot = load_robot("z1", "gripperStator", {"jointGripper": 0.0})
+    frames = [f for f in robot.model.frames if f.name == "gripperStator"]
+    assert len(frames) == 2
+    chosen = robot.model.frames[robot.payload_frame_id]
+    assert chosen.name == "gripperStator" and chosen.type == pin.FrameType.BODY
+    assert all(f.placement == chosen.placement for f in frames)
+    assert robot.frame_id("gripperStator") == robot.payload_frame_id
+
+
+def test_a_frame_name_at_two_places_is_refused():
+    from loadcap.robot import find_frame
+
+    model = load_robot(SEED_URDF, "tool").model.copy()
+    # Pinocchio keeps one frame of a name and type: an operational and a sensor frame
+    for joint, x, kind in ((2, 0.1, pin.FrameType.OP_FRAME), (3, 0.2, pin.FrameType.SENSOR)):
+        placement = pin.SE3(np.eye(3), np.array([x, 0.0, 0.0]))
+        model.addFrame(pin.Frame("marker", joint, 0, placement, kind))
+    assert sum(f.name == "marker" for f in model.frames) == 2
+    with pytest.raises(InputError) as info:
+        find_frame(model, "marker", "payload frame")
+    message = str(info.value)
+    for word in (
+        "'marker'",
+        "2 frames",
+        "OP_FRAME",
+        "SENSOR",
+        "'joint2'",
+        "'joint3'",
+        "0.1",
+        "0.2",
+    ):
+        assert word in message
+    assert isinstance(find_frame(model, "tool"), int)
+
+
+def test_default_frame_needs_a_single_tip():
+    with pytest.raises(InputError) as info:  # the Kinova's hand: an end effector, two fingers
+        load_robot("kinova")
+    message = str(info.value)
+    for word in ("3 frames", "j2s6s200_end_effector", "finger_tip_1", "finger_tip_2", "--frame"):
+        assert word in message
+    with pytest.raises(InputError) as info:  # the double pendulum's last frame: the elbow
+        load_robot("double_pendulum")
+    for word in ("'link2'", "'joint2'", "axis", "--frame", "link1"):
+        assert word in str(info.value)
+    # an explicit choice is taken as given
+    assert load_robot("double_pendulum", "link2").payload_frame == "link2"
+    assert load_robot("kinova", "j2s6s200_end_effector").payload_frame == "j2s6s200_end_effector"
+
+
+def test_tips_at_one_place_are_one_tip():
+    from loadcap.robot import tip_frames
+
+    ur5 = load_robot("ur5", "tool0")
+    assert tip_frames(ur5.model) == [["ee_link", "tool0"]]
+    ee, tool = (ur5.model.frames[ur5.frame_id(n)] for n in ("ee_link", "tool0"))
+    np.testing.assert_array_equal(ee.placement.translation, tool.placement.translation)
