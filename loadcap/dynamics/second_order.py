@@ -117,6 +117,62 @@ def _symmetric(m: np.ndarray) -> np.ndarray:
     return np.triu(m) + np.triu(m, 1).T
 
 
+class _Evaluator:
+    """``computeRNEADerivatives`` of one model, its results copied into given arrays."""
+
+    def __init__(self, model: pin.Model, configuration) -> None:
+        self.model = model
+        self.data = model.createData()
+        self.configuration = configuration  # theta (n,) -> Pinocchio configuration (nq,)
+        self.n = model.nv
+
+    def __call__(self, config, v, a, out: np.ndarray) -> None:
+        """``out[0] = D_q``, and ``out[1] = D_v`` when ``out`` holds two, at a configuration."""
+        # the derivatives are views of self.data, overwritten by the next call: copy
+        derivatives = pin.computeRNEADerivatives(self.model, self.data, config, v, a)
+        out[:] = derivatives[: out.shape[0]]
+
+
+def _mass_block(flat: _Evaluator, config, lam) -> np.ndarray:
+    """``H_aq[j, i] = d (M lam)_j / dq_i``: RNEA at zero rate, acceleration ``lam``, no
+    gravity, is ``M(q) lam``."""
+    out = np.empty((1, flat.n, flat.n))
+    flat(config, np.zeros(flat.n), lam, out)
+    return out[0]
+
+
+def _rate_blocks(flat: _Evaluator, config, v, lam) -> tuple[np.ndarray, np.ndarray]:
+    """``(H_qv, H_vv)`` by polarisation in ``v``: exact, the dynamics are quadratic in v."""
+    n = flat.n
+    s = max(1.0, float(np.abs(v).max()))
+    zero = np.zeros(n)
+    d = np.empty((2, n, 2, n, n))  # [sign, j, (D_q, D_v)] at v +- s e_j
+    for j in range(n):
+        step = np.zeros(n)
+        step[j] = s
+        flat(config, v + step, zero, d[0, j])
+        flat(config, v - step, zero, d[1, j])
+    g = lam @ d  # [sign, j, 0, i] = (lam^T D_q)_i, [sign, j, 1, i] = (lam^T D_v)_i
+    h_qv = (g[0, :, 0] - g[1, :, 0]).T / (2 * s)
+    h_vv = (g[0, :, 1] - g[1, :, 1]) / (2 * s)
+    return h_qv, 0.5 * (h_vv + h_vv.T)
+
+
+def _position_block(full: _Evaluator, theta, v, a, lam) -> np.ndarray:
+    """``H_qq`` by central differences of ``lam^T D_q`` in ``theta``, symmetrised."""
+    n = full.n
+    cfg = full.configuration
+    d = np.empty((2, n, 1, n, n))  # [sign, i, 0] = D_q at theta +- h e_i
+    for i in range(n):
+        step = np.zeros(n)
+        step[i] = Q_STEP
+        full(cfg(theta + step), v, a, d[0, i])
+        full(cfg(theta - step), v, a, d[1, i])
+    g = lam @ d[:, :, 0]  # [sign, i, o] = (lam^T D_q(theta +- h e_i))_o
+    h = (g[0] - g[1]) / (2 * Q_STEP)
+    return 0.5 * (h + h.T)
+
+
 def lagrangian_hessian(
     dynamics: PinocchioDynamics,
     q: np.ndarray,
@@ -148,44 +204,20 @@ def lagrangian_hessian(
     q, v, a, lam = _states(dynamics, q, v, a, lam)
     C, n = q.shape
     model = dynamics.loaded_model(float(payload_kg))
-    data = model.createData()
-    flat = _without_gravity(model)
-    flat_data = flat.createData()
-    cfg = dynamics.robot.configuration
-    derivatives = pin.computeRNEADerivatives
-    zero = np.zeros(n)
-    eye = np.eye(n)
+    flat = _Evaluator(_without_gravity(model), dynamics.robot.configuration)
+    full = _Evaluator(model, dynamics.robot.configuration)
     H = np.zeros((C, 3 * n, 3 * n))
-    d_v = np.empty((2, n, 2, n, n))  # [sign, j, (D_q, D_v)]
-    d_q = np.empty((2, n, n, n))  # [sign, i]
+    qs, vs, as_ = slice(0, n), slice(n, 2 * n), slice(2 * n, 3 * n)
     for c in range(C):
-        theta, vc, ac, lc = q[c], v[c], a[c], lam[c]
-        qc = cfg(theta)
-        # q-a: D_q of RNEA(q, 0, lam) without gravity is d(M lam)/dq; [j, i] = H_aq[j, i]
-        d_flat = derivatives(flat, flat_data, qc, zero, lc)[0]
-        H[c, 2 * n :, :n] = d_flat
-        H[c, :n, 2 * n :] = d_flat.T
-        # q-v and v-v: polarisation in v (exact, the dynamics are quadratic in v)
-        s = max(1.0, float(np.abs(vc).max()))
-        for j in range(n):
-            for k, sign in enumerate((1.0, -1.0)):
-                dq, dv, _ = derivatives(flat, flat_data, qc, vc + sign * s * eye[j], zero)
-                d_v[k, j, 0] = dq  # pinocchio returns views of its data: copy
-                d_v[k, j, 1] = dv
-        # g[k, j, 0, i] = (lam^T D_q(v +- s e_j))_i, g[k, j, 1, i] = (lam^T D_v(...))_i
-        g = lc @ d_v
-        hqv = (g[0, :, 0] - g[1, :, 0]).T / (2 * s)
-        hvv = (g[0, :, 1] - g[1, :, 1]) / (2 * s)
-        H[c, :n, n : 2 * n] = hqv
-        H[c, n : 2 * n, :n] = hqv.T
-        H[c, n : 2 * n, n : 2 * n] = 0.5 * (hvv + hvv.T)
-        # q-q: central differences of the analytic gradient in theta
-        for i in range(n):
-            for k, sign in enumerate((1.0, -1.0)):
-                d_q[k, i] = derivatives(model, data, cfg(theta + sign * Q_STEP * eye[i]), vc, ac)[0]
-        g = lc @ d_q  # [k, i, o] = (lam^T D_q(theta +- h e_i))_o
-        hqq = (g[0] - g[1]) / (2 * Q_STEP)
-        H[c, :n, :n] = 0.5 * (hqq + hqq.T)
+        config = flat.configuration(q[c])
+        h_aq = _mass_block(flat, config, lam[c])
+        h_qv, h_vv = _rate_blocks(flat, config, v[c], lam[c])
+        H[c, as_, qs] = h_aq
+        H[c, qs, as_] = h_aq.T
+        H[c, qs, vs] = h_qv
+        H[c, vs, qs] = h_qv.T
+        H[c, vs, vs] = h_vv
+        H[c, qs, qs] = _position_block(full, q[c], v[c], a[c], lam[c])
     return H
 
 
