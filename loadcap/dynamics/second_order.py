@@ -45,11 +45,12 @@ Hessian in the one-per-DOF coordinates ``theta`` that the LP's columns hold.
 
 Cost per check point: ``4 n + 1`` calls of ``computeRNEADerivatives`` (``2 n`` for q-q,
 ``2 n`` for q-v and v-v, one for q-a); :func:`payload_gradient` needs one.  Measured (CPU
-time, min of 7 runs over 100 random check points, a shared 2-core machine): seed arm
-(n = 3) 64 us, UR5 (n = 6) 147 us, Panda with fingers locked (n = 7) 186 us per check
-point for :func:`lagrangian_hessian`; 16-20 us for :func:`payload_gradient`, against
-17-23 us for :meth:`PinocchioDynamics.linearise`.  A UR5 grid of 100 nodes with midpoints
-(199 check points) thus costs ~30 ms a Hessian, a Panda one ~37 ms.
+time, min of 7 runs over 100 random check points, a shared 2-core machine, two sessions):
+seed arm (n = 3) 64-66 us, UR5 (n = 6) 147-154 us, Panda with fingers locked (n = 7)
+186-193 us per check point for :func:`lagrangian_hessian`; 16-22 us for
+:func:`payload_gradient`, against 17-23 us for :meth:`PinocchioDynamics.linearise`.  A UR5
+grid of 100 nodes with midpoints (199 check points) thus costs ~30 ms a Hessian, a Panda
+one ~38 ms.
 """
 
 from __future__ import annotations
