@@ -125,7 +125,12 @@ def joint_of(model, j: int) -> Joint:
     name = short.removeprefix("JointModel")
     if name in ("RevoluteUnaligned", "RevoluteUnboundedUnaligned", "PrismaticUnaligned"):
         kind = "prismatic" if name.startswith("Prismatic") else "revolute"
-        axis = np.array(jm.extract().axis, dtype=float)
+        # the joint's motion subspace (linear, angular) at its neutral coordinate holds the
+        # axis (the unbounded joint's binding exposes no ``axis``)
+        jdata = jm.createData()
+        jm.calc(jdata, np.array([1.0, 0.0]) if jm.nq == 2 else np.zeros(1))
+        S = np.array(jdata.S, dtype=float).reshape(-1)
+        axis = S[:3] if kind == "prismatic" else S[3:]
     elif name[:3] == "RUB" and name[3:] in _AXES:
         kind, axis = "revolute", np.array(_AXES[name[3:]])
     elif name[:1] in "RP" and name[1:] in _AXES:
