@@ -662,7 +662,12 @@ def _verification_text(ctx: _Context) -> str:
                 f"    worst: {worst.get('joint', '?')}, t = {worst.get('t_s', math.nan):.3g} s"
             )
     sim = v.get("simulation") or {}
-    if sim.get("terminal_position_error") is not None:
+    if sim.get("position_defect_max") is not None:
+        lines.append(
+            f"  shooting defects (of the motion):\n    position {sim['position_defect_max']:.2e}, "
+            f"rate {sim['velocity_defect_max']:.2e}"
+        )
+    if sim.get("terminal_position_error") is not None:  # results written before
         lines.append(
             f"  forward simulation, terminal error:\n    {sim['terminal_position_error']:.3g} rad, "
             f"{sim['terminal_velocity_error']:.3g} rad/s"

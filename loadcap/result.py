@@ -314,7 +314,18 @@ class PayloadResult:
                     f"(accepted up to {1 + tol.get('dense', math.nan):.4f})"
                 )
             sim = v.get("simulation") or {}
-            if sim.get("terminal_position_error") is not None:
+            if sim.get("position_defect_max") is not None:
+                pw, vw = sim.get("position_worst") or {}, sim.get("velocity_worst") or {}
+                lines.append(
+                    f"  shooting defects (each interval under the LP torques, vs the next node): "
+                    f"position {sim['position_defect_max']:.2e} of the motion's travel "
+                    f"({pw.get('joint', '?')}, t = {pw.get('t_s', math.nan):.4g} s), rate "
+                    f"{sim['velocity_defect_max']:.2e} of its peak ({vw.get('joint', '?')}, "
+                    f"t = {vw.get('t_s', math.nan):.4g} s)"
+                )
+            elif sim.get("message") and not sim.get("success", True):
+                lines.append(f"  shooting defects: {sim['message']}")
+            if sim.get("terminal_position_error") is not None:  # results written before
                 lines.append(
                     f"  forward simulation under the LP torques: terminal error "
                     f"{sim['terminal_position_error']:.3g} rad, "

@@ -11,11 +11,21 @@ Three checks, all reported (:class:`Verification`):
    times finer than the nodes, on the trajectory interpolated as the scheme implies
    (:meth:`loadcap.trajectory.Trajectory.dense`).  Between nodes a discretised optimum
    meets the limits only to first order in the step, hence ``dense_tolerance``.
-3. **Forward simulation**: the nonlinear dynamics (ABA, with the payload) integrated
-   with an adaptive Runge-Kutta method (scipy's DOP853) under the LP torques (linear between
-   nodes for ``trapezoid``, held for ``euler``), and the terminal error it reaches.  Open-loop
-   simulation of a motion that rides the limits amplifies any error, so this check is
-   reported but does not decide the status.
+3. **Shooting defects**: each interval integrated from its node state ``(q_k, v_k)`` with
+   the nonlinear dynamics (ABA, with the payload) under the torque the transcription
+   implies (the LP torques, linear between nodes for ``trapezoid``, held for ``euler``),
+   and compared with the next node's ``(q, v)`` (:func:`shooting_defects`).  This measures
+   the transcription itself, interval by interval (its local error, ``O(h^3)`` for the
+   trapezoid and ``O(h^2)`` for euler on a smooth motion), and a node that does not follow
+   the dynamics shows where it is.  (An open-loop simulation of the whole motion instead
+   measures how unstable the motion is: on limit-riding answers it drifted by 6-387 rad.)
+   Reported relative to the motion (largest joint travel, largest rate), not gated: where
+   a limit-riding answer switches, the acceleration jumps and the defect falls only as
+   ``h^2``, with a size set by the motion rather than by a fault of the answer.  Measured:
+   seed task, position 2.5e-3 / 5.7e-4 / 1.1e-4 of the travel and rate 3.4e-4 / 7.9e-5 /
+   1.7e-5 of the peak at 50 / 100 / 200 nodes; UR5 task (100 nodes) 9.4e-6 and 1.0e-3
+   (held ends), 7.8e-4 and 4.0e-3 (free ends).  Cost: ``4 substeps (K - 1)`` ABA calls,
+   8 ms at 100 nodes where the open-loop simulation took 0.1-0.3 s.
 
 The status ``converged`` needs checks 1 and 2 within tolerance.
 """
@@ -68,8 +78,11 @@ class Verification:
     range_violation : float
         Largest excursion outside the joint ranges on the dense grid (rad, m).
     simulation : dict
-        ``terminal_position_error`` (rad), ``terminal_velocity_error`` (rad/s), both the
-        largest over joints, ``success``, ``message``, ``time_s``.
+        The shooting defects (check 3; empty when ``settings.simulate`` is off): the keys
+        of :func:`shooting_defects`, ``position_defect_max`` and ``velocity_defect_max``
+        relative to the motion, per-joint absolute defects, where the largest are,
+        ``success``, ``message``, ``time_s``.  (Results written before it held the
+        open-loop ``terminal_position_error`` and ``terminal_velocity_error`` instead.)
     passed : bool
         Checks 1 and 2 within tolerance.
     reasons : list of str
@@ -139,71 +152,124 @@ def dense_check(
     return float(use_rows[k, r, i]), worst, excursion, dense, use_rows.max(axis=1)
 
 
-def simulate(
+def _accelerations(dynamics: PinocchioDynamics, q, v, tau, payload_kg: float) -> np.ndarray:
+    """Forward dynamics (ABA) row by row: accelerations ``(M, n)`` for states ``(M, n)``."""
+    return np.array(
+        [dynamics.forward_dynamics(q[j], v[j], tau[j], payload_kg) for j in range(q.shape[0])]
+    ).reshape(q.shape)
+
+
+def shooting_defects(
     dynamics: PinocchioDynamics,
     trajectory: Trajectory,
     tau: np.ndarray,
     payload_kg: float,
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
+    substeps: int = 4,
 ) -> dict:
-    """Integrate the nonlinear dynamics under ``tau`` ``(K, n)`` from the start state."""
-    from scipy.integrate import solve_ivp  # imported here: slow to import, used only here
-    t_nodes = trajectory.t
-    n = trajectory.n
-    h = trajectory.step
-    if trajectory.scheme == "trapezoid":
-        slopes = np.diff(tau, axis=0) / h  # (K-1, n)
+    """Per-interval shooting defects of ``trajectory`` under node torques ``tau``.
 
-        def torque(t):
-            k = min(max(int(t / h), 0), len(t_nodes) - 2)
-            return tau[k] + slopes[k] * (t - t_nodes[k])
+    Every interval ``[t_k, t_{k+1}]`` is integrated from the node state ``(q_k, v_k)`` with
+    the nonlinear forward dynamics under the interpolated torque (linear between ``tau_k``
+    and ``tau_{k+1}`` for ``trapezoid``, ``tau_k`` held for ``euler``), by the classic
+    fixed-step Runge-Kutta method (RK4) with ``substeps`` steps per interval, all intervals
+    at once (``4 substeps (K-1)`` ABA calls: cheap on long motions, and its own error,
+    ``O(h^5 / substeps^4)`` per interval, is far below the transcription's).  The defects
+    ``q(t_{k+1}) - q_{k+1}`` and ``v(t_{k+1}) - v_{k+1}`` are reported relative to the
+    motion: the position defect over the largest joint travel of the motion
+    (``max_i (max_k q_ki - min_k q_ki)``, 1 rad when nothing moves) and the rate defect over
+    the largest ``|v|`` of the motion (1 rad/s when at rest).
 
-    else:
+    Nodes sampled from an exact solution show only the torque's interpolation error:
+    ``O(h^3)`` in the rate and ``O(h^4)`` in the position (trapezoid, linear torque), one
+    order less with euler's held torque.  A trajectory that obeys the scheme (an answer)
+    shows the scheme's local error as well: ``O(h^3)`` with the trapezoid (its position rule
+    integrates a linear rate, ``h^2 (a_{k+1} - a_k) / 12`` off the quadratic one), ``O(h^2)``
+    with euler; ``O(h^2)`` in position where the acceleration jumps (the switching points
+    of a limit-riding answer).  Reported, not gated (see the module docstring).
 
-        def torque(t):
-            k = min(int(t / h + 1e-12), len(t_nodes) - 1)
-            return tau[k]
+    Parameters
+    ----------
+    dynamics : PinocchioDynamics
+    trajectory : Trajectory
+        Node states ``(K, n)``.
+    tau : (K, n) array, N m
+        Node torques (the LP's).
+    payload_kg : float
+    substeps : int
+        RK4 steps per interval.
 
-    def rhs(t, y):
-        q, v = y[:n], y[n:]
-        return np.concatenate([v, dynamics.forward_dynamics(q, v, torque(t), payload_kg)])
-
+    Returns
+    -------
+    dict
+        ``method`` ("shooting"), ``substeps``;
+        ``position_defect_max``, ``velocity_defect_max``: largest relative defects;
+        ``position_defect``, ``velocity_defect``: largest absolute defect per joint
+        (lists of n; rad or m, rad/s or m/s);
+        ``position_worst``, ``velocity_worst``: where the largest relative defect is
+        (``interval`` k, ``t_s`` = t_k, ``joint`` name);
+        ``position_scale``, ``velocity_scale``: the motion's travel and peak rate used;
+        ``success``, ``message``, ``time_s``.
+    """
     start = time.perf_counter()
-    y0 = np.concatenate([trajectory.q[0], trajectory.v[0]])
-    # the held torques of euler jump at the nodes: let the integrator restart there
+    K, n, h = trajectory.nodes, trajectory.n, trajectory.step
+    tau = np.asarray(tau, dtype=float).reshape(K, n)
+    tau0 = tau[:-1]
+    slope = np.diff(tau, axis=0) / h if trajectory.scheme == "trapezoid" else np.zeros_like(tau0)
+    substeps = max(int(substeps), 1)
+    dt = h / substeps
+    q, v = trajectory.q[:-1].copy(), trajectory.v[:-1].copy()
+
+    def acc(qq, vv, s):
+        return _accelerations(dynamics, qq, vv, tau0 + slope * s, payload_kg)
+
     try:
-        if trajectory.scheme == "euler":
-            y = y0
-            ok, message = True, "ok"
-            for k in range(len(t_nodes) - 1):
-                sol = solve_ivp(
-                    rhs, (t_nodes[k], t_nodes[k + 1]), y, method="DOP853", rtol=rtol, atol=atol
-                )
-                ok = ok and sol.success
-                y = sol.y[:, -1]
-            message = "ok" if ok else "integration failed"
-        else:
-            sol = solve_ivp(
-                rhs, (t_nodes[0], t_nodes[-1]), y0, method="DOP853", rtol=rtol, atol=atol
-            )
-            y = sol.y[:, -1]
-            ok = bool(sol.success)
-            message = "ok" if ok else str(sol.message)
-    except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+        with np.errstate(over="raise", invalid="raise"):
+            for step in range(substeps):
+                s = step * dt
+                a1 = acc(q, v, s)
+                q2, v2 = q + 0.5 * dt * v, v + 0.5 * dt * a1
+                a2 = acc(q2, v2, s + 0.5 * dt)
+                q3, v3 = q + 0.5 * dt * v2, v + 0.5 * dt * a2
+                a3 = acc(q3, v3, s + 0.5 * dt)
+                q4, v4 = q + dt * v3, v + dt * a3
+                a4 = acc(q4, v4, s + dt)
+                q = q + dt / 6 * (v + 2 * v2 + 2 * v3 + v4)
+                v = v + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            raise FloatingPointError("the state left the finite numbers")
+    except (ValueError, FloatingPointError, np.linalg.LinAlgError, RuntimeError) as exc:
         return {
+            "method": "shooting",
+            "substeps": substeps,
             "success": False,
             "message": f"integration failed: {exc}",
             "time_s": time.perf_counter() - start,
         }
-    q_end, v_end = y[:n], y[n:]
+    e_q = np.abs(q - trajectory.q[1:])  # (K-1, n)
+    e_v = np.abs(v - trajectory.v[1:])
+    travel = float(np.max(trajectory.q.max(axis=0) - trajectory.q.min(axis=0)))
+    peak = float(np.max(np.abs(trajectory.v)))
+    q_scale = travel if travel > 1e-12 else 1.0
+    v_scale = peak if peak > 1e-12 else 1.0
+    names = dynamics.robot.joint_names
+
+    def worst(e):
+        k, i = np.unravel_index(np.argmax(e), e.shape)
+        return {"interval": int(k), "t_s": float(trajectory.t[k]), "joint": names[i]}
+
     return {
-        "terminal_position_error": float(np.max(np.abs(q_end - trajectory.q[-1]))),
-        "terminal_velocity_error": float(np.max(np.abs(v_end - trajectory.v[-1]))),
-        "terminal_position": q_end.tolist(),
-        "terminal_velocity": v_end.tolist(),
-        "success": ok,
-        "message": message,
+        "method": "shooting",
+        "substeps": substeps,
+        "position_defect_max": float(e_q.max()) / q_scale,
+        "velocity_defect_max": float(e_v.max()) / v_scale,
+        "position_defect": e_q.max(axis=0).tolist(),
+        "velocity_defect": e_v.max(axis=0).tolist(),
+        "position_worst": worst(e_q),
+        "velocity_worst": worst(e_v),
+        "position_scale": q_scale,
+        "velocity_scale": v_scale,
+        "success": True,
+        "message": "ok",
         "time_s": time.perf_counter() - start,
     }
 
@@ -251,7 +317,7 @@ def verify(
     dense_use, worst, excursion, _, _ = dense_check(
         dynamics, actuators, trajectory, payload_kg, settings.dense_factor
     )
-    sim = simulate(dynamics, trajectory, tau_lp, payload_kg) if settings.simulate else {}
+    sim = shooting_defects(dynamics, trajectory, tau_lp, payload_kg) if settings.simulate else {}
 
     reasons = []
     if correction > settings.correction_tolerance:
