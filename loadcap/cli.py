@@ -88,6 +88,12 @@ _QUICK_OPTIONS = (
     ("lock", "--lock"),
     ("stall_torque", "--stall-torque"),
     ("no_load_speed", "--no-load-speed"),
+    ("effort", "--effort"),
+    ("velocity", "--velocity"),
+    ("lower_deg", "--lower-deg"),
+    ("lower_rad", "--lower-rad"),
+    ("upper_deg", "--upper-deg"),
+    ("upper_rad", "--upper-rad"),
 )
 
 
@@ -157,6 +163,81 @@ def _angles(args, side: str, robot) -> np.ndarray:
     return np.where(rotary, np.radians(values), values)
 
 
+def _joint_values(text: str, robot, option: str) -> np.ndarray:
+    """One value per joint, or one value for every joint."""
+    import numpy as np
+
+    values = parse_vector(text, option)
+    if values.size == 1:
+        return np.full(robot.nv, values[0])
+    if values.size != robot.nv:
+        raise InputError(
+            f"{option}: expected {robot.nv} values, one per joint "
+            f"({', '.join(robot.joint_names)}), or one for all, got {values.size}"
+        )
+    return values
+
+
+def _positive(values: np.ndarray, robot, option: str) -> np.ndarray:
+    import numpy as np
+
+    bad = np.flatnonzero(values <= 0)
+    if bad.size:
+        i = int(bad[0])
+        raise InputError(
+            f"{option}: the value of joint {robot.joint_names[i]!r} is {values[i]:g}; "
+            "each must be positive"
+        )
+    return values
+
+
+def _both_units(value: float, kind: str) -> str:
+    """``0.174533 rad (10 deg)``; metres for a prismatic joint."""
+    if kind == "prismatic":
+        return f"{value:.6g} m"
+    return f"{value:.6g} rad ({math.degrees(value):.6g} deg)"
+
+
+def limit_overrides(args, robot) -> dict:
+    """``load_robot`` keyword arguments of ``--effort``, ``--velocity`` and the range options
+    (``--lower-deg/--lower-rad``, ``--upper-deg/--upper-rad``; the side left out keeps the
+    URDF's range). Degrees are converted for revolute and continuous joints; prismatic
+    joints take metres whatever the option's unit."""
+    import numpy as np
+
+    out: dict = {}
+    if args.effort is not None:
+        out["effort_limits"] = _positive(
+            _joint_values(args.effort, robot, "--effort"), robot, "--effort"
+        )
+    if args.velocity is not None:
+        out["velocity_limits"] = _positive(
+            _joint_values(args.velocity, robot, "--velocity"), robot, "--velocity"
+        )
+    rotary = np.array([kind != "prismatic" for kind in robot.joint_kinds])
+    sides = {}
+    for side in ("lower", "upper"):
+        deg, rad = getattr(args, f"{side}_deg"), getattr(args, f"{side}_rad")
+        if rad is not None:
+            sides[side] = _joint_values(rad, robot, f"--{side}-rad")
+        elif deg is not None:
+            values = _joint_values(deg, robot, f"--{side}-deg")
+            sides[side] = np.where(rotary, np.radians(values), values)
+    if sides:
+        lower = sides.get("lower", robot.limits.lower)
+        upper = sides.get("upper", robot.limits.upper)
+        for i, name in enumerate(robot.joint_names):
+            if not lower[i] < upper[i]:
+                kind = robot.joint_kinds[i]
+                raise InputError(
+                    f"--lower/--upper: joint {name!r} would have the range "
+                    f"[{_both_units(lower[i], kind)}, {_both_units(upper[i], kind)}]; the "
+                    "lower end must be below the upper"
+                )
+        out["position_limits"] = (lower, upper)
+    return out
+
+
 def _settings_overrides(args: argparse.Namespace) -> dict:
     """The solver settings given on the command line (those left out keep the task's)."""
     return {
@@ -209,22 +290,25 @@ def parse_locks(items: Sequence[str] | None) -> dict[str, float]:
 # --------------------------------------------------------------------------------------
 
 
+def _urdf_source(option: str) -> str:
+    path = Path(option)
+    if not path.is_file():
+        raise InputError(f"--urdf: file {option!r} does not exist")
+    return str(path)
+
+
 def quick_task(args):
     """The :class:`~loadcap.task.Task` of the quick form's options."""
-    import numpy as np
-
     from .actuators import BoxActuators, actuators_from_dict
     from .robot import load_robot
     from .task import Task
 
-    if args.urdf is not None:
-        path = Path(args.urdf)
-        if not path.is_file():
-            raise InputError(f"--urdf: file {args.urdf!r} does not exist")
-        source = str(path)
-    else:
-        source = args.robot
-    robot = load_robot(source, args.frame, parse_locks(args.lock) or None)
+    source = args.robot if args.urdf is None else _urdf_source(args.urdf)
+    locks = parse_locks(args.lock) or None
+    robot = load_robot(source, args.frame, locks)
+    limits = limit_overrides(args, robot)
+    if limits:
+        robot = load_robot(source, robot.payload_frame, locks, **limits)
     start = _angles(args, "start", robot)
     goal = _angles(args, "goal", robot)
     if args.duration is None:
@@ -241,14 +325,7 @@ def quick_task(args):
             text = getattr(args, key)
             if text is None:  # the other one comes from the URDF
                 continue
-            values = _per_joint(parse_vector(text, option), robot, option)
-            bad = np.flatnonzero(values <= 0)
-            if bad.size:
-                i = int(bad[0])
-                raise InputError(
-                    f"{option}: the value of joint {robot.joint_names[i]!r} is {values[i]:g}; "
-                    "each must be positive"
-                )
+            values = _positive(_per_joint(parse_vector(text, option), robot, option), robot, option)
             table[key] = values.tolist()
         actuators = actuators_from_dict(table, robot)
     return Task(
@@ -481,9 +558,33 @@ def cmd_plot(args) -> int:
 
 
 def cmd_robots(args) -> int:
-    from .robot import example_robot_names
+    """The example-robot-data names, each marked when ``--robot NAME`` would not load it
+    as named (a floating base, no URDF, a loader that names another robot's file)."""
+    from .robot import example_robot, example_robot_names
 
-    print("\n".join(example_robot_names()))
+    names = example_robot_names()
+    width = max(map(len, names))
+    floating = False
+    for name in names:
+        found = example_robot(name)
+        if found.floating_base:
+            floating = True
+            mark = "floating base: refused (see below)"
+        elif found.problem:
+            mark = f"refused: {found.problem}"
+        elif found.note:
+            mark = f"loads {found.urdf_path.name} (its loader names another robot's URDF)"
+        else:
+            mark = ""
+        print(f"{name:{width}s}  {mark}".rstrip())
+    if floating:
+        print(
+            "\nfloating base: example-robot-data loads these robots with a free-flyer base, "
+            "which loadcap (fixed-base serial arms) refuses by name; use a fixed-base variant "
+            "(e.g. talos_arm for talos), or give the URDF with --urdf FILE: its root link is "
+            "then fixed, and the joints off the arm must be locked (--lock NAME=VALUE; "
+            "'loadcap show --urdf FILE' lists them)"
+        )
     return EXIT_OK
 
 
@@ -530,10 +631,53 @@ def describe_task(task) -> str:
     return "\n".join(lines)
 
 
+def describe_robot(robot, unset: str = "") -> str:
+    """The robot as loadcap read it: joints (type, range in rad and deg, velocity, effort),
+    limit problems, locked joints, the frames of the moved chain and the payload frame
+    (``unset``: why none was chosen by default)."""
+    lines = [robot.summary(payload_frame=not unset)]
+    if robot.locked_joints:
+        locked = ", ".join(f"{k} = {v:g}" for k, v in robot.locked_joints.items())
+        lines.append(f"locked joints: {locked}")
+    lines.append(robot.frames_summary(payload_frame=not unset))
+    if unset:
+        lines.append(f"payload frame: none chosen ({unset})")
+    return "\n".join(lines)
+
+
 def cmd_show(args) -> int:
+    from .robot import PayloadFrameUnset, load_robot
     from .task import load_task
 
-    print(describe_task(load_task(args.task)))
+    quick = [
+        opt
+        for key, opt in (
+            ("robot", "--robot"),
+            ("urdf", "--urdf"),
+            ("frame", "--frame"),
+            ("lock", "--lock"),
+        )
+        if getattr(args, key) not in (None, [])
+    ]
+    if args.task is not None:
+        if quick:
+            raise InputError(
+                f"{', '.join(quick)}: give either a task file ({args.task}) or --robot/--urdf, "
+                "not both"
+            )
+        print(describe_task(load_task(args.task)))
+        return EXIT_OK
+    if args.robot is None and args.urdf is None:
+        raise InputError("show needs a task file, or --robot NAME / --urdf FILE")
+    source = args.robot if args.robot is not None else _urdf_source(args.urdf)
+    locks = parse_locks(args.lock) or None
+    unset = ""
+    try:
+        robot = load_robot(source, args.frame, locks)
+    except PayloadFrameUnset as exc:  # show the robot all the same: its frames are the answer
+        robot = load_robot(source, exc.candidates[-1], locks)
+        unset = str(exc)
+    print(describe_robot(robot, unset))
     return EXIT_OK
 
 
@@ -777,6 +921,24 @@ def build_parser() -> argparse.ArgumentParser:
         "--stall-torque", metavar="V,...", help="linear torque-speed model: stall torque, N m"
     )
     q.add_argument(
+        "--effort",
+        metavar="V,...",
+        help="effort limits, N m (N), one per joint or one for all (default: the URDF's)",
+    )
+    q.add_argument(
+        "--velocity",
+        metavar="V,...",
+        help="velocity limits, rad/s (m/s), one per joint or one for all (default: the URDF's)",
+    )
+    for side in ("lower", "upper"):
+        grp = q.add_mutually_exclusive_group()
+        grp.add_argument(
+            f"--{side}-deg",
+            metavar="V,...",
+            help=f"{side} ends of the joint ranges, deg (m); one per joint or one for all",
+        )
+        grp.add_argument(f"--{side}-rad", metavar="V,...", help=f"{side} ends, rad (m)")
+    q.add_argument(
         "--no-load-speed", metavar="V,...", help="linear torque-speed model: no-load speed, rad/s"
     )
     o = p.add_argument_group("output")
@@ -793,13 +955,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--svg", action="store_true", help="SVG as well as PNG")
     p.set_defaults(func=cmd_plot)
 
-    p = sub.add_parser("robots", help="list the example-robot-data names --robot accepts")
+    p = sub.add_parser(
+        "robots",
+        help="list the example-robot-data names --robot accepts (floating bases marked)",
+    )
     p.set_defaults(func=cmd_robots)
 
     p = sub.add_parser(
-        "show", help="print the robot and the task of a task file", allow_abbrev=False
+        "show",
+        help="print the robot and the task of a task file, or a robot (--robot/--urdf)",
+        description="The robot and the task of a task file; or, with --robot NAME or --urdf "
+        "FILE, the robot's joints (type, range, velocity, effort), its limit problems and "
+        "the frames of its moved chain.",
+        allow_abbrev=False,
     )
-    p.add_argument("task", metavar="TASK.toml")
+    p.add_argument("task", nargs="?", metavar="TASK.toml")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--robot", metavar="NAME", help="example-robot-data name (loadcap robots)")
+    src.add_argument("--urdf", metavar="FILE", help="URDF file")
+    p.add_argument("--frame", metavar="NAME", help="payload frame")
+    p.add_argument(
+        "--lock", action="append", metavar="NAME=VALUE", help="lock a joint (rad or m); repeatable"
+    )
     p.set_defaults(func=cmd_show)
 
     p = sub.add_parser(

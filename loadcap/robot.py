@@ -132,6 +132,8 @@ class Robot:
     locked_joints: dict[str, float] = field(default_factory=dict)
     source: str = ""
     note: str = ""
+    #: the position ranges were given to :func:`load_robot` (not the URDF's)
+    ranges_given: bool = False
 
     def __post_init__(self) -> None:
         self.data = self.model.createData()
@@ -216,27 +218,79 @@ class Robot:
         for i, name in enumerate(self.joint_names):
             lo, hi = self.limits.lower[i], self.limits.upper[i]
             if not (lo - tolerance <= theta[i] <= hi + tolerance):
-                raise InputError(
-                    f"{what}: joint {name!r} at {theta[i]:.6g} is outside its range "
-                    f"[{lo:.6g}, {hi:.6g}]"
-                )
+                if self.joint_kinds[i] == "prismatic":
+                    where, span = f"{theta[i]:.6g} m", f"[{lo:.6g}, {hi:.6g}] m"
+                else:  # radians, and the degrees most inputs were given in
+                    where = f"{theta[i]:.6g} rad ({math.degrees(theta[i]):.6g} deg)"
+                    span = (
+                        f"[{lo:.6g}, {hi:.6g}] rad ([{math.degrees(lo):.6g}, "
+                        f"{math.degrees(hi):.6g}] deg)"
+                    )
+                raise InputError(f"{what}: joint {name!r} at {where} is outside its range {span}")
 
-    def summary(self) -> str:
-        """A few lines naming the joints, their kinds and limits, and any limit problem."""
+    def summary(self, payload_frame: bool = True) -> str:
+        """A few lines naming the joints, their kinds and limits (ranges in rad and deg),
+        and any limit problem; ``payload_frame=False`` leaves the payload frame out."""
         lines = [
-            f"robot {self.name!r} ({self.urdf_path}), {self.nv} DOF, "
-            f"payload at {self.payload_frame!r}"
+            f"robot {self.name!r} ({self.urdf_path}), {self.nv} DOF"
+            + (f", payload at {self.payload_frame!r}" if payload_frame else "")
         ]
         if self.note:
             lines.append(f"  note: {self.note}")
         for i, name in enumerate(self.joint_names):
+            lo, hi = self.limits.lower[i], self.limits.upper[i]
+            if self.joint_kinds[i] == "prismatic":
+                span, units = f"[{lo: .4g}, {hi: .4g}] m", ("m/s", "N")
+            elif not (math.isfinite(lo) or math.isfinite(hi)):
+                span, units = "unbounded", ("rad/s", "N m")
+            else:
+                span = (
+                    f"[{lo: .4g}, {hi: .4g}] rad = "
+                    f"[{math.degrees(lo): .4g}, {math.degrees(hi): .4g}] deg"
+                )
+                units = ("rad/s", "N m")
             lines.append(
-                f"  {name:>20s} {self.joint_kinds[i]:10s} range [{self.limits.lower[i]: .4g}, "
-                f"{self.limits.upper[i]: .4g}]  velocity {self.limits.velocity[i]:.4g}  "
-                f"effort {self.limits.effort[i]:.4g}"
+                f"  {name:>20s} {self.joint_kinds[i]:10s} range {span}  velocity "
+                f"{self.limits.velocity[i]:.4g} {units[0]}  "
+                f"effort {self.limits.effort[i]:.4g} {units[1]}"
             )
         if self.limit_problems:
             lines.append("  limit problems: " + "; ".join(self.limit_problems))
+        return "\n".join(lines)
+
+    def frames_summary(self, payload_frame: bool = True) -> str:
+        """The frames on the moved chain, one a line: name, Pinocchio type(s), the joint it
+        moves with; the tips of the chain (:func:`tip_frames`) and the payload frame marked.
+        Fixed joints' frames are left out unless a link shares their name."""
+        tips = {name for group in tip_frames(self.model) for name in group}
+        count: dict[str, int] = {}
+        for f in self.model.frames:
+            count[f.name] = count.get(f.name, 0) + 1
+        entries: dict[str, tuple[list[str], str]] = {}
+        for f in self.model.frames:
+            kind = _frame_type(f)
+            if (
+                f.parentJoint == 0
+                or kind == "JOINT"
+                or (kind == "FIXED_JOINT" and count[f.name] == 1)
+            ):
+                continue
+            types, _ = entries.setdefault(f.name, ([], self.model.names[f.parentJoint]))
+            types.append(_frame_type(f))
+        lines = ["frames on the moved chain (name: type, the joint it moves with):"]
+        for name, (types, joint) in entries.items():
+            marks = [
+                m
+                for m, on in (
+                    ("tip", name in tips),
+                    ("payload frame", payload_frame and name == self.payload_frame),
+                )
+                if on
+            ]
+            lines.append(
+                f"  {name}: {', '.join(types)}, {joint}"
+                + (f"  <- {', '.join(marks)}" if marks else "")
+            )
         return "\n".join(lines)
 
 
@@ -340,9 +394,11 @@ def example_robot(name: str) -> ExampleRobot:
         )
     path = (Path(root) / rel).resolve()
     problem = "it has a floating base" if floating else ""
-    described = urdf_robot_name(path) or ""
     wanted = _tokens(name)
-    if wanted <= _tokens(rel) | _tokens(described):
+    if wanted <= _tokens(rel):  # the file's path names the robot: no need to read it
+        return ExampleRobot(name, path, problem=problem, floating_base=floating)
+    described = urdf_robot_name(path) or ""
+    if wanted <= _tokens(described):
         return ExampleRobot(name, path, problem=problem, floating_base=floating)
     other = _other_robot_named(name, (path.stem, described), ROBOTS)
     if other is None:
@@ -390,8 +446,9 @@ def _loadable_example_robot(name: str) -> ExampleRobot:
     if found.floating_base:
         raise ModelError(
             f"example-robot-data robot {name!r} has a floating base; loadcap handles fixed-base "
-            "serial arms only (use a fixed-base variant, or its URDF with the floating joint "
-            "removed, through --urdf)"
+            "serial arms only: use a fixed-base variant, or give its URDF with --urdf (the root "
+            "link is then fixed; lock the joints off the arm)"
+            + (f": {found.urdf_path}" if found.urdf_path is not None else "")
         )
     if found.urdf_path is None:
         raise ModelError(f"example-robot-data robot {name!r}: {found.problem}")
@@ -684,6 +741,20 @@ def tip_frames(model: pin.Model) -> list[list[str]]:
     return [names for _, names in groups]
 
 
+class PayloadFrameUnset(InputError):
+    """No payload frame was given and the chain has no single tip to take.
+
+    Attributes
+    ----------
+    candidates : list of str
+        The frames the message proposes (the tips, or the last frame).
+    """
+
+    def __init__(self, message: str, candidates: Sequence[str]) -> None:
+        super().__init__(message)
+        self.candidates = list(candidates)
+
+
 def default_payload_frame(model: pin.Model, where: str = "the model") -> str:
     """The payload frame when none is given: the chain's single tip (:func:`tip_frames`).
 
@@ -692,7 +763,7 @@ def default_payload_frame(model: pin.Model, where: str = "the model") -> str:
 
     Raises
     ------
-    InputError
+    PayloadFrameUnset
         The chain has several tips at different places (a hand with fingers: Kinova), or
         its only tip sits at the origin of the last joint, on its axis (an elbow: the double
         pendulum's last link frame; a gripper joint; a flange): the payload frame must be
@@ -705,10 +776,11 @@ def default_payload_frame(model: pin.Model, where: str = "the model") -> str:
         shown = ", ".join(
             names[0] + (f" (= {', '.join(names[1:])})" if len(names) > 1 else "") for names in tips
         )
-        raise InputError(
+        raise PayloadFrameUnset(
             f"{where}: no payload frame given, and the chain ends in {len(tips)} frames at "
             f"different places on the link of its last joint {model.names[last]!r}: {shown}; "
-            f"{how}"
+            f"{how}",
+            [names[-1] for names in tips],
         )
     if tips:
         fid = find_frame(model, tips[0][-1])
@@ -716,12 +788,13 @@ def default_payload_frame(model: pin.Model, where: str = "the model") -> str:
             return tips[0][-1]
     links = [f.name for f in model.frames if f.parentJoint > 0 and _frame_type(f) == "BODY"]
     last_frame = tips[0][-1] if tips else links[-1] if links else "?"
-    raise InputError(
+    raise PayloadFrameUnset(
         f"{where}: no payload frame given, and the chain has no frame beyond its last joint: "
         f"its last frame {last_frame!r} sits at the origin of the last joint "
         f"{model.names[last]!r}, on its axis (an elbow, a gripper joint or a flange: loadcap "
         f"cannot tell which); {how}; links of the moved chain: "
-        f"{', '.join(dict.fromkeys(links))}"
+        f"{', '.join(dict.fromkeys(links))}",
+        [last_frame],
     )
 
 
@@ -975,14 +1048,32 @@ def load_robot(
         locked_joints=locked,
         source=src,
         note=note,
+        ranges_given=position_limits is not None,
     )
 
 
 def require_limits(robot: Robot, which: Sequence[str]) -> None:
-    """Raise :class:`LimitError` if any of the ``which`` limits ("effort", "velocity") is bad."""
+    """Raise :class:`LimitError` if any of the ``which`` limits ("effort", "velocity") is bad.
+
+    The message names each bad limit and, when the URDF's position ranges are empty as well
+    (a URDF without ``<limit>`` values: the double pendulum), says so too, so that every
+    limit to supply is named at once.
+    """
     bad = [p for p in robot.limit_problems if any(f"has {w} limit" in p for w in which)]
     if bad:
+        ranges = [p for p in robot.limit_problems if "empty position range" in p]
+        also = ""
+        if ranges:
+            also = (
+                "; its position ranges are empty too ("
+                + "; ".join(p.removeprefix("joint ") for p in ranges)
+                + ")"
+            )
         raise LimitError(
-            f"{robot.urdf_path.name}: " + "; ".join(bad) + ". Give the limits explicitly "
-            "(effort_limits=/velocity_limits= or the task file's [actuators] table)"
+            f"{robot.urdf_path.name}: " + "; ".join(bad) + also + ". Give the limits "
+            "explicitly (on the command line --effort, --velocity"
+            + (", --lower-deg/--upper-deg" if ranges else "")
+            + "; in Python effort_limits=/velocity_limits="
+            + ("/position_limits=" if ranges else "")
+            + "; or the task file's [actuators] table)"
         )

@@ -15,6 +15,8 @@ Task file
     urdf = "yang3dof.urdf"             # relative to this file; or: name = "ur5"
     payload_frame = "tool"
     locked_joints = { }                # joint name -> value (rad or m)
+    # lower_rad = [...], upper_rad = [...]: replace the URDF's joint ranges (rad, m if
+    # prismatic; both or neither; written by the quick form's --lower-*/--upper-*)
 
     [payload]                          # optional; default: a point mass at the frame
     com_offset_m = [0.0, 0.0, 0.0]
@@ -65,7 +67,7 @@ else:  # pragma: no cover
 MAX_DURATION_S = 3600.0
 
 _TOP_KEYS = {"name", "description", "robot", "payload", "actuators", "motion", "solver"}
-_ROBOT_KEYS = {"urdf", "name", "payload_frame", "locked_joints"}
+_ROBOT_KEYS = {"urdf", "name", "payload_frame", "locked_joints", "lower_rad", "upper_rad"}
 _PAYLOAD_KEYS = {"com_offset_m", "unit_inertia_m2", "box_m"}
 _MOTION_KEYS = {
     "start_deg",
@@ -191,6 +193,12 @@ class Task:
             robot["name"] = self.robot.source
         if self.robot.locked_joints:
             robot["locked_joints"] = dict(self.robot.locked_joints)
+        if self.robot.ranges_given:  # replaced ranges (None: unbounded)
+            for key, values in (
+                ("lower_rad", self.robot.limits.lower),
+                ("upper_rad", self.robot.limits.upper),
+            ):
+                robot[key] = [float(x) if math.isfinite(x) else None for x in values]
         return {
             "name": self.name,
             "description": self.description,
@@ -313,7 +321,19 @@ def task_from_dict(data: Mapping, base_dir: str | os.PathLike = ".", name: str =
     locked = robot_t.get("locked_joints")
     if locked is not None and not isinstance(locked, (Mapping, list)):
         raise InputError("[robot] locked_joints must be a table name = value (or a list of names)")
-    robot = load_robot(source, robot_t.get("payload_frame"), locked)
+    ranges = None
+    if "lower_rad" in robot_t or "upper_rad" in robot_t:  # replaced ranges (rad or m)
+        if not ("lower_rad" in robot_t and "upper_rad" in robot_t):
+            raise InputError("[robot] lower_rad and upper_rad go together (rad, m if prismatic)")
+        ranges = []
+        for key, unbounded in (("lower_rad", -math.inf), ("upper_rad", math.inf)):
+            values = robot_t[key]  # None (JSON's null) for an unbounded end
+            ranges.append(
+                [unbounded if x is None else x for x in values]
+                if isinstance(values, list)
+                else values
+            )
+    robot = load_robot(source, robot_t.get("payload_frame"), locked, position_limits=ranges)
 
     payload = _payload_from_table(data.get("payload", {}))
     act_t = data.get("actuators")

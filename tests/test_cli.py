@@ -671,3 +671,102 @@ def test_no_single_tip_needs_frame(capsys, robot, start, fragments):
     code, out, err = run(capsys, *argv, "--duration", "1")
     assert code == 2 and out == ""
     one_error_line(err, *fragments)
+
+
+# ------------------------------------------------------------------ issue 9: limits, show, robots
+
+
+def test_quick_form_sets_the_limits(capsys, tmp_path):
+    from loadcap.task import task_from_dict
+
+    out_file = tmp_path / "limited.json"
+    argv = [
+        *UR5_QUICK,
+        *("--effort", "100", "--velocity=2,2,2,3,3,3"),
+        *("--lower-deg=-200", "--upper-deg=200,10,170,180,180,180"),
+        *("--nodes", 10, "--max-iterations", 1, "--quiet", "--out", out_file),
+    ]
+    code, _, err = run(capsys, *argv)
+    assert code in (0, 1), err
+    task = json.loads(out_file.read_text())["task"]
+    assert task["actuators"]["effort"] == [100.0] * 6  # one number for every joint
+    assert task["actuators"]["velocity"] == [2.0, 2.0, 2.0, 3.0, 3.0, 3.0]
+    np.testing.assert_allclose(task["robot"]["lower_rad"], [math.radians(-200)] * 6, rtol=1e-15)
+    np.testing.assert_allclose(
+        task["robot"]["upper_rad"], np.radians([200, 10, 170, 180, 180, 180]), rtol=1e-15
+    )
+    again = task_from_dict(task)  # the result file describes the task that was solved
+    np.testing.assert_array_equal(again.robot.limits.upper, task["robot"]["upper_rad"])
+    np.testing.assert_array_equal(again.actuators.effort, [100.0] * 6)
+
+
+@pytest.mark.parametrize(
+    ("extra", "fragments"),
+    [
+        (["--effort=-1"], ("--effort", "'shoulder_pan_joint'", "-1", "positive")),
+        (["--velocity=1,2"], ("--velocity", "expected 6", "or one for all", "got 2")),
+        (["--effort", "big"], ("--effort", "'big'")),
+        (
+            ["--lower-deg=0,-80,0,0,0,0", "--upper-deg=10,-90,10,10,10,10"],
+            ("'shoulder_lift_joint'", "-1.39626 rad (-80 deg)", "-1.5708 rad (-90 deg)"),
+        ),
+        (["--lower-deg=0", "--lower-rad=0"], ("--lower-rad", "--lower-deg")),
+        (  # the start leaves the range the options give: the message in both units
+            ["--upper-deg=180,-110,180,180,180,180"],
+            ("'shoulder_lift_joint'", "-1.74533 rad (-100 deg)", "-110] deg)"),
+        ),
+    ],
+)
+def test_bad_limit_options_are_exit_2(capsys, extra, fragments):
+    code, out, err = run(capsys, *UR5_QUICK, *extra)
+    assert code == 2 and out == ""
+    one_error_line(err, *fragments)
+
+
+def test_limits_of_a_urdf_without_them_are_all_named(capsys):
+    # the double pendulum's URDF gives 0 for every effort, velocity and range
+    argv = ["solve", "--robot", "double_pendulum", "--frame", "link2"]
+    code, _, err = run(capsys, *argv, "--start-deg=0,0", "--goal-deg=10,0", "--duration", "1")
+    assert code == 2
+    one_error_line(err, "effort limit 0", "velocity limit 0", "ranges are empty too", "[0, 0]")
+    one_error_line(err, "--effort", "--velocity", "--lower-deg/--upper-deg")
+
+
+def test_show_a_robot_without_a_task_file(capsys):
+    code, out, err = run(capsys, "show", "--robot", "kinova")
+    assert code == 0, err
+    assert "j2s6s200_joint_2 revolute" in out and "[ 47,  313] deg" in out
+    assert "velocity 0.6283 rad/s" in out and "effort 80 N m" in out
+    assert "j2s6s200_end_effector: BODY, j2s6s200_joint_6  <- tip" in out
+    assert "payload frame: none chosen" in out and "finger_tip_1" in out
+    code, out, err = run(
+        capsys, "show", "--robot", "z1", "--lock", "jointGripper=0", "--frame", "link06"
+    )
+    assert code == 0, err
+    assert "gripperStator: FIXED_JOINT, BODY, joint6" in out
+    assert "link06: BODY, joint6  <- payload frame" in out
+    assert "locked joints: jointGripper = 0" in out
+    code, out, err = run(capsys, "show", "--robot", "double_pendulum")
+    assert code == 0, err
+    assert "limit problems:" in out and "empty position range [0, 0]" in out
+
+
+def test_show_bad_input_is_exit_2(capsys):
+    for argv, fragments in (
+        (["show"], ("task file", "--robot")),
+        (["show", SEED, "--robot", "ur5"], ("--robot", "not both")),
+        (["show", "--robot", "so101"], ("floating base", "so101.urdf", "--urdf")),
+    ):
+        code, out, err = run(capsys, *argv)
+        assert code == 2 and out == "", argv
+        one_error_line(err, *fragments)
+
+
+def test_robots_marks_what_solve_would_refuse(capsys):
+    code, out, _ = run(capsys, "robots")
+    assert code == 0
+    rows = {line.split()[0]: line for line in out.splitlines() if line and not line[0].isspace()}
+    assert rows["ur5"] == "ur5" and rows["panda"] == "panda"
+    assert "floating base" in rows["so101"] and "floating base" in rows["talos"]
+    assert "ur3_robot.urdf" in rows["ur3"]
+    assert "fixed-base variant" in out and "--urdf" in out
