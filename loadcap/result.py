@@ -307,6 +307,11 @@ class PayloadResult:
                     f"{100 * v['correction_rl_max']:.3g} %; the two models differ by "
                     f"{v['model_discrepancy']:.2g} of the limit"
                 )
+            if v.get("cross_check_unavailable"):
+                lines.append(
+                    "  correction torques (R-L model): not computed, the Rodrigues-Lagrange "
+                    f"model could not be built: {v['cross_check_unavailable']}"
+                )
             if v.get("dense_use_max") is not None:
                 lines.append(
                     f"  limit use at the nodes {v['node_use_max']:.6f}; on a "

@@ -258,7 +258,8 @@ class RodriguesLagrangeModel:
         ModelError
             The URDF is not a serial chain (a moving joint off the chain, a floating or
             planar joint, a link with two parents), or a link of the chain has a negative
-            mass or a non-positive-definite inertia.
+            mass or an inertia with a negative principal moment (a zero inertia, a point
+            mass, is accepted).
         FrameNotFound
             ``payload_frame`` is not a link, or a locked joint is not a joint.
         InputError
@@ -708,13 +709,14 @@ def _add_link_inertia(body: _BodyInertia, link: yourdfpy.Link, placement: np.nda
     if not np.all(np.isfinite(inertia)):
         raise ModelError(f"link {link.name!r} has a non-finite inertia")
     eig = np.linalg.eigvalsh(inertia)
-    if mass > 0.0 and eig[0] <= 0.0:
-        raise ModelError(
-            f"link {link.name!r} has an inertia that is not positive definite "
-            f"(eigenvalues {eig} kg m^2)"
-        )
+    # a zero (or singular) inertia with a mass is a point mass (or a thin rod): frame links
+    # such as SO-101's gripper_frame_link or Baxter's left_gripper are written so, and
+    # Pinocchio takes them; only a negative principal moment is not a body
     if eig[0] < -1e-12 * max(1.0, abs(eig[-1])):
-        raise ModelError(f"link {link.name!r} has a negative inertia (eigenvalues {eig} kg m^2)")
+        raise ModelError(
+            f"link {link.name!r} has an inertia that is not positive definite nor a point "
+            f"mass's (a negative principal moment; eigenvalues {eig} kg m^2)"
+        )
     frame = placement @ _origin(inertial.origin)
     rotation = frame[:3, :3]
     body.add(mass, frame[:3, 3], rotation @ inertia @ rotation.T)
