@@ -290,6 +290,21 @@ def parse_locks(items: Sequence[str] | None) -> dict[str, float]:
 # --------------------------------------------------------------------------------------
 
 
+def _not_a_urdf(path: str, command: str) -> None:
+    """A URDF where a task file is expected: say how to use it instead."""
+    if Path(path).suffix.lower() == ".urdf":
+        how = {
+            "solve": f"loadcap solve --urdf {path} --frame NAME --start-deg=... --goal-deg=... "
+            "--duration S",
+            "show": f"loadcap show --urdf {path}",
+            "sweep": "a task file whose [robot] table has urdf = ...",
+        }[command]
+        raise InputError(
+            f"{path} is a URDF, not a task file (TOML); use {how}"
+            + ("" if command == "sweep" else " (or a task file with [robot] urdf = ...)")
+        )
+
+
 def _urdf_source(option: str) -> str:
     path = Path(option)
     if not path.is_file():
@@ -357,6 +372,7 @@ def task_of(args):
                 f"{', '.join(quick)} {verb} to the quick form; with a task file ({args.task}) "
                 "edit the file instead"
             )
+        _not_a_urdf(args.task, "solve")
         if not Path(args.task).exists() and Path(args.task).suffix.lower() != ".toml":
             raise InputError(
                 f"task file {args.task!r} does not exist (for a robot by name, use "
@@ -387,17 +403,58 @@ def _err(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
 
 
-def progress_line(record) -> str:
-    """One line of progress for an :class:`~loadcap.ilp.IterationRecord`."""
+def progress_line(record, tolerance: float | None = None) -> str:
+    """One line of progress for an :class:`~loadcap.ilp.IterationRecord`.
+
+    The payload is the current iterate's. With ``tolerance`` (the settings'
+    ``violation_tolerance``), an accepted iterate that exceeds a limit by more is marked: it
+    is not a candidate answer, and the result reports the best iterate that met the limits.
+    """
 
     def num(x, fmt):
         return "nan" if x is None or not math.isfinite(x) else format(x, fmt)
 
+    over = (
+        tolerance is not None
+        and record.accepted
+        and record.phase == "payload"
+        and record.violation is not None
+        and math.isfinite(record.violation)
+        and record.violation > tolerance
+    )
     return (
         f"iteration {record.iteration:3d} ({record.phase})  payload "
         f"{num(record.payload_kg, '10.4f')} kg  gain predicted {num(record.predicted, '+.4g')} "
         f"actual {num(record.actual, '+.4g')}  {'accepted' if record.accepted else 'rejected'}  "
         f"trust radius {num(record.trust_radius, '.3g')}  violation {num(record.violation, '.2g')}"
+        + ("  (over the limits: not a candidate answer)" if over else "")
+    )
+
+
+def last_payload_note(last, result, tolerance: float) -> str:
+    """A line saying why the summary's payload differs from the last progress line's, or ""
+    when they agree (to the 4 decimals both print).
+
+    The progress shows each LP's current iterate; the result is the best iterate that met
+    every limit (within ``tolerance``), which the last iterate need not be.
+    """
+    if last is None or not math.isfinite(last.payload_kg):
+        return ""
+    if f"{last.payload_kg:.4f}" == f"{result.payload_kg:.4f}":
+        return ""
+    found = [e.get("iteration") for e in result.history if e.get("payload_kg") == result.payload_kg]
+    where = f" (iteration {found[-1]})" if found and found[-1] is not None else ""
+    why = (
+        f"; the last iterate's limit violation {last.violation:.2g} exceeds the tolerance "
+        f"{tolerance:.2g}"
+        if last.violation is not None
+        and math.isfinite(last.violation)
+        and last.violation > tolerance
+        else ""
+    )
+    return (
+        f"the payload reported, {result.payload_kg:.4f} kg, is the best iterate that met every "
+        f"limit{where}, not the last iterate's {last.payload_kg:.4f} kg{why}"
     )
 
 
@@ -517,9 +574,15 @@ def cmd_solve(args) -> int:
     _check_out_path(args.out)
     _check_plot_dir(args.plot, "--plot")
     task = task_of(args)
-    callback = None if args.quiet else (lambda record: _err(progress_line(record)))
+    tolerance = task.settings.violation_tolerance
+    records: list = []
+
+    def callback(record) -> None:
+        records.append(record)
+        _err(progress_line(record, tolerance))
+
     try:
-        result = solve(task, callback=callback)
+        result = solve(task, callback=None if args.quiet else callback)
     except KeyboardInterrupt:
         # solve() turns Ctrl-C inside its loop into status "interrupted"; this one came
         # before the loop or during the verification, when no result exists yet
@@ -541,6 +604,9 @@ def cmd_solve(args) -> int:
                 print(solve_summary(task, result))
                 raise InputError(f"--out: cannot write {args.out!r}: {exc.strerror}") from None
     print(solve_summary(task, result), flush=True)
+    note = last_payload_note(records[-1] if records else None, result, tolerance)
+    if note:
+        _err(f"loadcap: note: {note}")
     if args.out is not None and not args.quiet:
         _err(f"result written to {args.out}")
     if args.plot is not None:
@@ -665,6 +731,7 @@ def cmd_show(args) -> int:
                 f"{', '.join(quick)}: give either a task file ({args.task}) or --robot/--urdf, "
                 "not both"
             )
+        _not_a_urdf(args.task, "show")
         print(describe_task(load_task(args.task)))
         return EXIT_OK
     if args.robot is None and args.urdf is None:
@@ -747,6 +814,7 @@ def _sweep_task(args):
     from .lp import check_solver
     from .task import load_task
 
+    _not_a_urdf(args.task, "sweep")
     if not Path(args.task).exists() and Path(args.task).suffix.lower() != ".toml":
         raise InputError(f"task file {args.task!r} does not exist")
     task = load_task(args.task)
@@ -1098,6 +1166,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         _err(f"loadcap: error: {_one_line(exc)}")
     except LoadcapError as exc:
         _err(f"loadcap: error: {_one_line(exc)}")
+    except BrokenPipeError:  # the reader went away (loadcap robots | head): nothing to say
+        with contextlib.suppress(OSError):
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - no flush error at exit
+        return EXIT_OK
     except OSError as exc:  # unreadable files and the like
         where = f" {exc.filename!r}" if exc.filename else ""
         _err(f"loadcap: error: cannot use{where}: {exc.strerror or exc}")

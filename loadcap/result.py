@@ -19,7 +19,9 @@ per degree of freedom, angles for continuous joints; non-finite numbers are ``nu
                           ``free``), ``start`` and ``goal`` (``payload_kg``, ``joint`` and
                           ``limit`` that cap it, ``holds_itself``), and ``limited_by``: what
                           caps the answer (``holding at the goal``, ``the motion``, ...)
-``iterates``              accepted iterates: iteration, ``payload_kg``, ``tau`` (for plots)
+``iterates``              accepted iterates: iteration and ``payload_kg`` of each, ``tau`` of
+                          at most 20 spread over the run, first and last included (for the
+                          figures; :data:`loadcap.solve.ITERATE_TORQUES`)
 ``verification``          the three checks of :mod:`loadcap.verify`
 ``timing_s``              seconds: ``linearisation``, ``assembly``, ``lp``, ``evaluation``,
                           ``loop`` (the whole iteration), ``verification``, ``total``, and
@@ -52,7 +54,13 @@ STATUS_TEXT = {
         "stopped at the iteration limit; the payload is that of the last verified iterate"
     ),
     "time_limit": "stopped at the time limit; the payload is that of the last verified iterate",
-    "stalled": "the trust region collapsed before convergence",
+    "stalled": (
+        "the trust region collapsed before convergence: the LP's linear model kept "
+        "disagreeing with the nonlinear evaluation; the payload is that of the best verified "
+        "iterate, not a converged answer. Try another start (a slightly different duration or "
+        "number of nodes, solve(task, initial=...) with a trajectory of your own), the other "
+        "LP back-end (--solver highs), or report the task with its --out file"
+    ),
     "lp_failure": "the LP back-end failed; the payload is that of the last verified iterate",
     "interrupted": "interrupted; the payload is that of the last verified iterate",
     "infeasible": "the motion is impossible even with zero payload",
@@ -96,7 +104,7 @@ class PayloadResult:
     history : list of dict
         One entry per LP.
     iterates : list of dict
-        Accepted iterates (``iteration``, ``payload_kg``, ``tau``).
+        Accepted iterates (``iteration``, ``payload_kg``; ``tau`` for at most 20 of them).
     verification : dict
     timing_s : dict
     task : dict
@@ -345,5 +353,8 @@ class PayloadResult:
                 for k in ("linearisation", "assembly", "lp", "evaluation", "verification")
                 if k in timing
             )
-            lines.append(f"time:            {timing.get('total', math.nan):.3f} s ({parts})")
+            lines.append(
+                f"time:            {timing.get('total', math.nan):.3f} s"
+                + (f" ({parts})" if parts else "")  # no phase ran: a boundary-state refusal
+            )
         return "\n".join(lines)

@@ -226,6 +226,27 @@ def holding_report(ends_setting: str, ends: dict, payload_kg: float, boundary) -
     return report
 
 
+#: accepted iterates whose torques a result keeps (evenly spread, first and last included):
+#: the figures draw five of them; every accepted iterate keeps its iteration and payload
+ITERATE_TORQUES = 20
+
+
+def iterate_records(accepted, keep: int = ITERATE_TORQUES) -> list[dict]:
+    """The result's ``iterates``: ``iteration`` and ``payload_kg`` of every accepted iterate,
+    ``tau`` ``(K, n)`` of at most ``keep`` of them spread evenly over the run, the first and
+    the last included (one torque array per LP made 1000-LP result files reach 13 MB)."""
+    count = len(accepted)
+    spread = np.linspace(0, count - 1, min(keep, count)).round().astype(int) if count else []
+    with_tau = {int(i) for i in spread}
+    records = []
+    for index, (k, it) in enumerate(accepted):
+        record = {"iteration": k, "payload_kg": float(it.payload_kg)}
+        if index in with_tau:
+            record["tau"] = np.asarray(it.tau).tolist()
+        records.append(record)
+    return records
+
+
 def solve(
     task: Task,
     initial: Trajectory | None = None,
@@ -298,6 +319,8 @@ def solve(
         outcome = _numerical_failure(ilp, guess, records, exc)
     best = outcome.iterate
     status, message = honest_status(outcome, settings)
+    if status == "stalled":  # the loop's one-line reason, with what to try next
+        message = STATUS_TEXT["stalled"]
     timing = dict(outcome.timing_s)
 
     search = None
@@ -358,10 +381,7 @@ def solve(
         tau_check=np.asarray(tau_check, dtype=float),
         initial={**guess.to_dict(), "tau": np.asarray(initial_tau).tolist()},
         history=[r.to_dict() for r in outcome.history],
-        iterates=[
-            {"iteration": k, "payload_kg": float(it.payload_kg), "tau": np.asarray(it.tau).tolist()}
-            for k, it in outcome.accepted
-        ],
+        iterates=iterate_records(outcome.accepted),
         verification=verification,
         timing_s=timing,
         task=task.to_dict(),
