@@ -59,18 +59,9 @@ from .dynamics.pinocchio_ import Linearisation, PinocchioDynamics
 from .holding import held_poses, holding_coefficients
 from .lp import solve_lp
 from .settings import SolverSettings
+from .status import Status
 from .trajectory import CheckPoints, Trajectory, check_points, integrate, project_to_goal
 from .transcription import Boundary, Layout, TrustRegion, build_lp
-
-STATUSES = {
-    "converged": "converged: the LP can no longer improve the payload and every limit holds",
-    "max_iterations": "stopped at the iteration limit before convergence",
-    "time_limit": "stopped at the time limit before convergence",
-    "stalled": "the trust region collapsed before convergence",
-    "lp_failure": "the LP back-end failed",
-    "interrupted": "interrupted by the user",
-    "infeasible": "no trajectory found that carries even zero payload",
-}
 
 
 @dataclass
@@ -522,9 +513,9 @@ class PayloadILP:
         blocking = ""
         if status == "infeasible":
             blocking = self.describe_blocking(current.trajectory)
-            message = f"{STATUSES['infeasible']}: {blocking}"
+            message = f"{Status.INFEASIBLE.text}: {blocking}"
         elif not message:
-            message = STATUSES[status]
+            message = Status(status).text
         timing = dict(self.timing)
         timing["loop"] = time.perf_counter() - start_clock
         return ILPOutcome(

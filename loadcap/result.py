@@ -6,7 +6,7 @@ per degree of freedom, angles for continuous joints; non-finite numbers are ``nu
 ``payload_kg``            the largest payload found (kg); meaningful as an answer only
                           when ``status`` is ``converged``
 ``payload_before_kg``     what the starting trajectory can carry ("before optimisation")
-``status``, ``message``   how the run ended, in words (see :data:`STATUS_TEXT`)
+``status``, ``message``   how the run ended, in words (see :class:`~loadcap.status.Status`)
 ``shortest_feasible_duration_s`` for an ``infeasible`` motion, the shortest duration (s)
                           feasible with zero payload; ``null`` when not computed or found
 ``t``, ``q``, ``v``, ``a`` the final trajectory at the nodes
@@ -44,28 +44,11 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .status import Status
 
-STATUS_TEXT = {
-    "converged": "converged and verified against the nonlinear dynamics",
-    "unverified": (
-        "the iteration converged but the verification failed (see verification.reasons)"
-    ),
-    "max_iterations": (
-        "stopped at the iteration limit; the payload is that of the last verified iterate"
-    ),
-    "time_limit": "stopped at the time limit; the payload is that of the last verified iterate",
-    "stalled": (
-        "the trust region collapsed before convergence: the LP's linear model kept "
-        "disagreeing with the nonlinear evaluation; the payload is that of the best verified "
-        "iterate, not a converged answer. Try another start (a slightly different duration or "
-        "number of nodes, solve(task, initial=...) with a trajectory of your own), the other "
-        "LP back-end (--solver highs), or report the task with its --out file"
-    ),
-    "lp_failure": "the LP back-end failed; the payload is that of the last verified iterate",
-    "interrupted": "interrupted; the payload is that of the last verified iterate",
-    "infeasible": "the motion is impossible even with zero payload",
-    "numerical_failure": "the iteration broke down; the payload is that of the starting trajectory",
-}
+#: The words of every status :func:`loadcap.solve` returns, ``{name: sentence}``: a view of
+#: :class:`loadcap.status.Status`, which holds them (kept for code that imports it).
+STATUS_TEXT = {s.value: s.text for s in Status.of_solve()}
 
 _ARRAYS = ("t", "q", "v", "a", "tau", "tau_check")
 

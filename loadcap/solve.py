@@ -41,7 +41,8 @@ from .feasibility import boundary_state_problems, search_shortest_duration
 from .holding import end_payloads, held_poses, holding_coefficients, limited_by
 from .ilp import ILPOutcome, IterationRecord, PayloadILP
 from .lp import check_solver
-from .result import STATUS_TEXT, PayloadResult
+from .result import PayloadResult
+from .status import Status, status_text
 from .task import Task
 from .trajectory import Trajectory, resample
 from .transcription import Boundary
@@ -320,7 +321,7 @@ def solve(
     best = outcome.iterate
     status, message = honest_status(outcome, settings)
     if status == "stalled":  # the loop's one-line reason, with what to try next
-        message = STATUS_TEXT["stalled"]
+        message = Status.STALLED.text
     timing = dict(outcome.timing_s)
 
     search = None
@@ -362,7 +363,7 @@ def solve(
     timing["verification"] = time.perf_counter() - t_verify
     timing["total"] = time.perf_counter() - clock
     if status != "converged" and not message:
-        message = STATUS_TEXT.get(status, status)
+        message = status_text(status)
 
     payload_kg = float(best.payload_kg) if best.carried.feasible else 0.0
     holding = holding_report(settings.ends, ends, payload_kg, boundary)

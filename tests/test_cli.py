@@ -622,7 +622,7 @@ def test_sigterm_still_writes_the_result(tmp_path):
     proc, first, out, err = _terminate_after_first_line(argv)
     assert first.startswith("iteration"), first
     assert proc.returncode == 1, err
-    assert "status:          interrupted (interrupted by SIGTERM)" in out
+    assert "status:          interrupted (interrupted by SIGTERM; " in out
     assert "payload:" in out and "Traceback" not in err
     data = json.loads(out_file.read_text())
     assert data["status"] == "interrupted" and "SIGTERM" in data["message"]
