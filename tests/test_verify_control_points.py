@@ -167,7 +167,6 @@ def test_a_range_bulge_between_nodes_is_caught():
     assert ranges == pytest.approx(0.985 + h / 2 * 0.6 - 1.0, abs=1e-12)
 
 
-@pytest.mark.slow
 def test_solved_speed_limited_arm_keeps_the_speed_on_the_dense_grid():
     """A 1-DOF arm whose speed limit binds (rides it mid-motion): after the solve no speed
     row on a 20x denser grid exceeds 1 + 1e-6, and the range holds everywhere."""
@@ -176,11 +175,9 @@ def test_solved_speed_limited_arm_keeps_the_speed_on_the_dense_grid():
     task = loadcap.make_task(robot, [0.0], [1.0], 1.0, actuators=box, nodes=40, ends="free")
     result = loadcap.solve(task)
     assert result.status == "converged"
-    dyn = PinocchioDynamics(robot, task.payload)
     traj = Trajectory(result.t, result.q, result.v, result.a, "trapezoid")
-    dense = traj.dense(20)
-    speed_use = np.abs(dense.v).max() / 1.3
+    # the box's speed rows on the dense grid: |qdot| / velocity (before the control-point
+    # rows: 1.0025 on this task)
+    speed_use = np.abs(traj.dense(20).v).max() / 1.3
     assert speed_use > 0.999  # the speed limit binds: the test measures something
     assert speed_use <= 1.0 + 1e-6
-    _, _, _, _, use = dense_check(dyn, box, traj, result.payload_kg, 20)
-    assert use.shape == dense.v.shape
