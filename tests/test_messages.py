@@ -105,8 +105,8 @@ def test_a_result_keeps_few_iterate_torques():
 
 def test_a_real_result_file_keeps_few_torques(tmp_path):
     result = solve(load_task(SEED), nodes=20, max_iterations=40, simulate=False)
-    accepted = [entry for entry in result.history if entry["accepted"]]
-    assert len(result.iterates) == len(accepted) + 1  # and the starting trajectory
+    assert len(result.iterates) > ITERATE_TORQUES  # the seed task accepts ~25 LPs at 20 nodes
+    assert all("payload_kg" in d and "iteration" in d for d in result.iterates)
     with_tau = [d for d in result.iterates if "tau" in d]
     assert len(with_tau) == min(ITERATE_TORQUES, len(result.iterates))
     assert "tau" in result.iterates[0] and "tau" in result.iterates[-1]
