@@ -9,14 +9,17 @@ Subcommands
             --goal-deg=45,-80,80,-90,-90,0 --duration 1.0
 
     (``--urdf FILE`` instead of ``--robot NAME``; vectors comma-separated, one value per
-    degree of freedom; write a vector that starts with a minus sign as ``--opt=-10,20``).
+    degree of freedom; write a vector that starts with a minus sign as ``--opt=-10,20``;
+    ``--effort``, ``--velocity``, ``--lower-deg/--upper-deg`` replace the URDF's limits).
     Progress (one line per LP) goes to stderr, the summary to stdout.
 ``loadcap plot RESULT.json --out DIR [--svg]``
     Figures of a result file.
 ``loadcap robots``
-    The example-robot-data names ``--robot`` and ``[robot] name`` accept.
-``loadcap show TASK.toml``
-    The robot (joints, kinds, limits) and the task as loadcap read it.
+    The example-robot-data names ``--robot`` and ``[robot] name`` accept; floating-base
+    robots (refused) and loaders that name another robot's URDF are marked.
+``loadcap show TASK.toml`` / ``loadcap show --robot NAME [--frame F] [--lock J=V]``
+    The robot (joints, kinds, limits, frames) and the task as loadcap read it; with
+    ``--robot NAME`` or ``--urdf FILE``, the robot alone (no task file needed).
 ``loadcap sweep duration|com-offset|goals TASK.toml [options]``
     A family of solves in parallel (:mod:`loadcap.sweeps`)::
 
