@@ -56,8 +56,16 @@ import numpy as np
 from .actuators import ActuatorModel
 from .capacity import CarriedPayload, carried_at, with_control_use
 from .dynamics.pinocchio_ import Linearisation, PinocchioDynamics
+from .eqp import (
+    at_limit,
+    build_eqp,
+    find_active,
+    lagrangian_hessian_columns,
+    solve_eqp,
+    torque_multipliers,
+)
 from .holding import held_poses, holding_coefficients
-from .lp import solve_lp
+from .lp import LPOutcome, solve_lp
 from .settings import SolverSettings
 from .status import Status
 from .trajectory import CheckPoints, Trajectory, check_points, integrate, project_to_goal
@@ -302,6 +310,7 @@ class PayloadILP:
             for j in range(1, self.dynamics.robot.model.njoints)
         )
         m_scale = max(1.0, 0.1 * robot_mass)
+        self.scales = (q_scale, q_scale / T, q_scale / T**2, m_scale)
         self.penalty = 1e3 * m_scale
         radius = s.initial_trust_radius
         failed_radius = math.inf
@@ -321,6 +330,7 @@ class PayloadILP:
         lp_failures = 0
         lp_tau: np.ndarray | None = None
         accepted_list: list[tuple[int, Iterate]] = [(0, current)]
+        next_second_order, second_order_wait = 1, 1
 
         try:
             for iteration in range(1, s.max_iterations + 1):
@@ -477,6 +487,27 @@ class PayloadILP:
                 history.append(record)
                 if self.callback:
                     self.callback(record)
+                if (
+                    s.second_order
+                    and accepted
+                    and phase == "payload"
+                    and not self.soft
+                    and not stationary
+                    and iteration >= next_second_order
+                ):
+                    current, taken = self.second_order(
+                        traj, m0, lin, lp, current, history, radius
+                    )
+                    if taken:
+                        accepted_list.append((len(history), current))
+                        if self.merit(current) >= self.merit(best):
+                            best = current
+                            self.best = best
+                        radius = max(radius, s.initial_trust_radius)
+                        second_order_wait = 1
+                    else:
+                        second_order_wait *= 2
+                    next_second_order = iteration + second_order_wait
                 if phase == "restore" and stationary:
                     status = "infeasible"
                     break
@@ -521,6 +552,112 @@ class PayloadILP:
         return ILPOutcome(
             status, message, best, initial_it, history, timing, blocking, accepted_list
         )
+
+    def second_order(
+        self,
+        previous: Trajectory,
+        previous_kg: float,
+        lin: Linearisation,
+        lp: LPOutcome,
+        current: Iterate,
+        history: list[IterationRecord],
+        radius: float,
+    ) -> tuple[Iterate, int]:
+        """Newton steps on the active set of the LP solved at ``previous`` (:mod:`loadcap.eqp`),
+        from the iterate ``current`` that LP's step produced.
+
+        The first Hessian takes the LP's multipliers, the next ones the previous step's.
+        Each step is shortened to the first linearised limit it would cross and to the trust
+        radius, then judged like an LP's: by the payload its trial carries (closed form)
+        against its predicted gain.  Returns the last accepted iterate and the number of
+        steps accepted; a record per step goes to ``history`` (phase ``"second-order"``).
+        """
+        s = self.settings
+        if lp.z is None:
+            return current, 0
+        points = self.points_of(previous)
+        system, _ = build_eqp(
+            previous, previous_kg, lin, self.actuators, self.boundary, points, self.holding
+        )
+        active = find_active(system, lp.x)
+        c_tau, _, rhs = self.actuators.inequalities()
+        ct = c_tau / rhs
+        n_act = points.count * ct.size
+        mine = active.rows[active.rows < n_act]
+        lam = torque_multipliers(lp.z[:n_act][mine], mine, n_act, ct, points.count)
+        q_scale, v_scale, a_scale, m_scale = self.scales
+        K, n = previous.nodes, previous.n
+        inv_scale = np.concatenate(
+            [
+                [1.0 / m_scale**2],
+                np.full(K * n, 1.0 / q_scale**2),
+                np.full(K * n, 1.0 / v_scale**2),
+                np.full(K * n, 1.0 / a_scale**2),
+            ]
+        )
+        taken = 0
+        for _ in range(s.second_order_steps):
+            traj = current.trajectory
+            m0 = current.payload_kg
+            t0 = time.perf_counter()
+            states = points.states(traj)
+            lin = self.dynamics.linearise(*states, m0)
+            system, layout = build_eqp(
+                traj, m0, lin, self.actuators, self.boundary, points, self.holding
+            )
+            # the limits on which the iterate sits belong to the working set too
+            active = active.union(at_limit(system))
+            H = lagrangian_hessian_columns(self.dynamics, layout, points, states, lam, m0)
+            reg = s.second_order_regularisation * max(1.0, m0) * inv_scale
+            step = solve_eqp(system, active, H, reg)
+            t1 = time.perf_counter()
+            self.timing["second_order"] = self.timing.get("second_order", 0.0) + t1 - t0
+            if step is None:
+                break
+            dm, dq, dv, da = layout.unpack_step(step.d)
+            full = max(
+                float(np.max(np.abs(dq) / q_scale)),
+                float(np.max(np.abs(dv) / v_scale)),
+                float(np.max(np.abs(da) / a_scale)),
+            )
+            alpha = min(step.fraction, radius / full if full > 0 else 1.0)
+            dm, dq, dv, da = alpha * dm, alpha * dq, alpha * dv, alpha * da
+            tau_model = linearised_torque(lin, dq, dv, da, dm, K)
+            candidate = self.evaluate(self.trial(traj, da), tau_model, m0 + dm)
+            predicted = dm
+            actual = self.merit(candidate) - self.merit(current)
+            ratio = actual / predicted if predicted > 0 else (1.0 if actual >= 0 else -math.inf)
+            accepted = bool(np.isfinite(actual) and actual > 0 and ratio >= s.accept_ratio)
+            record = IterationRecord(
+                len(history) + 1,
+                "second-order",
+                candidate.payload_kg if accepted else current.payload_kg,
+                predicted,
+                actual,
+                ratio,
+                accepted,
+                radius,
+                alpha * full,
+                candidate.carried.violation,
+                f"KKT of {step.active.size()} active limits, {step.dropped} dropped, "
+                f"step fraction {alpha:.3g}",
+                t1 - t0,
+            )
+            history.append(record)
+            if self.callback:
+                self.callback(record)
+            if not accepted:
+                break
+            current = candidate
+            taken += 1
+            active = step.active
+            kept = active.rows < n_act
+            lam = torque_multipliers(
+                step.z_rows[kept], active.rows[kept], n_act, ct, points.count
+            )
+            if predicted <= 1e-2 * s.improvement_tolerance * max(1.0, m0):
+                break
+        return current, taken
 
     def describe_blocking(self, trajectory: Trajectory) -> str:
         """Name the most violated limit of ``trajectory`` at zero payload."""

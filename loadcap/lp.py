@@ -42,6 +42,8 @@ class LPOutcome:
         The back-end whose ``x`` this is (the requested one, or the fallback).
     residual : float
         Primal residual of ``x`` (see the module docstring); NaN without ``x``.
+    z : (rows of G,) array or None
+        Multipliers of the inequality rows ``G x <= h`` (>= 0), when the back-end gives them.
     """
 
     found: bool
@@ -51,6 +53,7 @@ class LPOutcome:
     solve_time_s: float
     solver: str = ""
     residual: float = math.nan
+    z: np.ndarray | None = None
 
 
 def available_lp_solvers() -> list[str]:
@@ -165,7 +168,9 @@ def _solve_once(problem: Problem, solver: str) -> LPOutcome:
             solver,
             residual,
         )
-    return LPOutcome(True, x, float(problem.q @ x), status, elapsed, solver, residual)
+    z = getattr(solution, "z", None)
+    z = None if z is None else np.asarray(z, dtype=float).reshape(-1)
+    return LPOutcome(True, x, float(problem.q @ x), status, elapsed, solver, residual, z)
 
 
 def solve_lp(

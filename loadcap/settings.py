@@ -74,6 +74,19 @@ class SolverSettings:
         subproblems to a local optimum of 47.4 kg where pure LPs need ~300 to reach
         47.8 kg; on the seed task it ends at the 85.0 kg optimum (pure LPs: 86.4 kg) and
         on the Panda its QPs are slow.  Kept for study, not the default.
+    second_order : bool
+        Experimental, off by default: after an accepted LP, take Newton steps on the KKT
+        conditions of the LP's active set (an equality-constrained QP with the Hessian of the
+        Lagrangian, :mod:`loadcap.eqp`), each shortened to the first linearised limit it
+        would cross and judged by the true payload of its trial, like an LP's.  Measured:
+        the steps' model is accurate (actual / predicted gain 0.99-1.00 on the seed task) but
+        a new limit blocks each one after a small fraction, so the seed task takes 61
+        subproblems (86.418 kg) instead of 31 (86.423 kg); see the closing note of issue 10.
+    second_order_steps : int
+        Largest number of consecutive second-order steps before the next LP.
+    second_order_regularisation : float, dimensionless
+        ``delta`` of the proximal term ``delta max(1 kg, m) |d / S|^2 / 2`` that keeps the
+        second-order step out of directions in which the Lagrangian is flat.
     step_tolerance : float, dimensionless
         Converged when the scaled step (inf-norm) is below this ...
     improvement_tolerance : float, dimensionless
@@ -107,6 +120,25 @@ class SolverSettings:
         ``nodes``.
     correction_tolerance : float, dimensionless
         Largest ``|tau_LP - tau_correction|`` relative to the torque limit accepted.
+    grid_continuation : bool
+        Solve on coarser grids first, each answer interpolated onto the next grid as its
+        start, so that most subproblems are small (:mod:`loadcap.continuation`); the
+        answer is always that of the requested ``nodes`` (or of a refinement of it).
+    coarse_nodes : int
+        Fewest nodes of a continuation grid (>= 5).
+    grid_ratio : float, dimensionless
+        Ratio of the interval counts of successive continuation grids (>= 2): 100 nodes with
+        ratio 4 and ``coarse_nodes`` 25 solve on 26 then 100 nodes.
+    coarse_improvement_tolerance : float, dimensionless
+        ``improvement_tolerance`` of the coarse grids (the larger of the two is used): a
+        coarse answer only has to be a good start.
+    max_refinements : int
+        When a converged answer fails the verification only on checks a finer grid can fix
+        (dense grid, joint ranges between the check points), the grid is refined
+        (``K -> 2 K - 1``) and the answer re-solved from the interpolated one, up to this many
+        times (0: never); ``unverified`` only once the cap is reached.
+    max_nodes : int
+        Largest grid a refinement goes to (<= MAX_NODES).
     simulate : bool
         Run the forward simulation of the verification (check 3).
     cross_check : bool
@@ -130,6 +162,9 @@ class SolverSettings:
     shrink_ratio: float = 0.25
     step_damping: float = 0.0
     proximal_weight: float = 0.0
+    second_order: bool = False
+    second_order_steps: int = 12
+    second_order_regularisation: float = 1e-6
     step_tolerance: float = 1e-6
     improvement_tolerance: float = 1e-4
     violation_tolerance: float = 1e-6
@@ -138,6 +173,12 @@ class SolverSettings:
     dense_factor: int = 10
     dense_tolerance: float = 0.02
     correction_tolerance: float = 0.02
+    grid_continuation: bool = True
+    coarse_nodes: int = 25
+    grid_ratio: float = 4.0
+    coarse_improvement_tolerance: float = 1e-3
+    max_refinements: int = 2
+    max_nodes: int = 400
     simulate: bool = True
     cross_check: bool = True
 
@@ -201,6 +242,7 @@ class SolverSettings:
             or self.dense_factor < 1
         ):
             raise InputError(f"dense_factor must be a positive integer, got {self.dense_factor!r}")
+        self._validate_grids()
         if not isinstance(self.lp_solver, str) or not self.lp_solver:
             raise InputError(f"lp_solver must be a back-end name, got {self.lp_solver!r}")
         from .lp import available_lp_solvers  # qpsolvers lists what is installed
@@ -210,6 +252,34 @@ class SolverSettings:
             raise SolverError(
                 f"lp_solver {self.lp_solver!r} is not an installed LP back-end; installed: "
                 f"{', '.join(known)}"
+            )
+
+    def _validate_grids(self) -> None:
+        """The continuation and refinement settings (:mod:`loadcap.continuation`)."""
+        if not isinstance(self.grid_continuation, bool):
+            raise InputError(
+                f"grid_continuation must be true or false, got {self.grid_continuation!r}"
+            )
+        for name, least, most in (
+            ("coarse_nodes", 5, MAX_NODES),
+            ("max_refinements", 0, 20),
+            ("max_nodes", 2, MAX_NODES),
+        ):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or not least <= value <= most:
+                raise InputError(
+                    f"{name} must be an integer between {least} and {most}, got {value!r}"
+                )
+        ratio = self.grid_ratio
+        if not (isinstance(ratio, (int, float)) and math.isfinite(ratio) and ratio >= 2):
+            raise InputError(
+                f"grid_ratio must be a number >= 2 (each coarser grid has at most half the "
+                f"intervals), got {ratio!r}"
+            )
+        tol = self.coarse_improvement_tolerance
+        if not (isinstance(tol, (int, float)) and math.isfinite(tol) and 0 < tol < 1):
+            raise InputError(
+                f"coarse_improvement_tolerance must be a number in (0, 1), got {tol!r}"
             )
 
     def replace(self, **overrides) -> SolverSettings:
