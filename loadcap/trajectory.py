@@ -12,8 +12,9 @@ spaced nodes ``t_k = k h``, ``h = T / (K - 1)``, and the scheme that ties them:
     ``v_{k+1} = v_k + h a_k`` (``a_k`` constant over ``[t_k, t_{k+1})``; the last node's
     acceleration is zero: the arm holds the goal).  Between nodes ``q`` and ``v`` are linear.
 
-Given the accelerations and the start state, :func:`integrate` gives the positions and
-rates that satisfy the scheme exactly.  The starting guess (:func:`quintic`) is the
+Each scheme is an object of :mod:`loadcap.schemes` (``Trajectory.scheme_object``); given
+the accelerations and the start state, :func:`integrate` gives the positions and rates that
+satisfy the scheme exactly.  The starting guess (:func:`quintic`) is the
 smooth rest-to-rest quintic, projected so that its nodes satisfy the scheme and the goal
 exactly.
 """
@@ -25,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import InputError
-from .settings import SCHEMES
+from .schemes import Scheme, get_scheme
 
 
 @dataclass
@@ -39,6 +40,8 @@ class Trajectory:
     v : (K, n) array, rad/s (m/s)
     a : (K, n) array, rad/s^2 (m/s^2)
     scheme : {"trapezoid", "euler"}
+        The scheme's name (as the JSON files hold it); :attr:`scheme_object` is the
+        :class:`~loadcap.schemes.Scheme`.
     """
 
     t: np.ndarray
@@ -46,6 +49,11 @@ class Trajectory:
     v: np.ndarray
     a: np.ndarray
     scheme: str = "trapezoid"
+
+    @property
+    def scheme_object(self) -> Scheme:
+        """The :class:`~loadcap.schemes.Scheme` named by :attr:`scheme`."""
+        return get_scheme(self.scheme)
 
     @property
     def nodes(self) -> int:
@@ -69,7 +77,7 @@ class Trajectory:
 
     def residual(self) -> float:
         """Largest violation of the scheme's equations (rad, rad/s)."""
-        q, v = integrate(self.a, self.q[0], self.v[0], self.step, self.scheme)
+        q, v = self.scheme_object.integrate(self.a, self.q[0], self.v[0], self.step)
         return float(max(np.abs(q - self.q).max(), np.abs(v - self.v).max()))
 
     def dense(self, factor: int) -> Trajectory:
@@ -78,19 +86,9 @@ class Trajectory:
         Returns a trajectory on ``(K - 1) * factor + 1`` points including every node.
         """
         factor = int(factor)
-        K, h = self.nodes, self.step
+        h = self.step
         s = np.arange(factor) / factor * h  # offsets within an interval, (F,)
-        q0, v0, a0 = self.q[:-1, None, :], self.v[:-1, None, :], self.a[:-1, None, :]
-        v1, a1 = self.v[1:, None, :], self.a[1:, None, :]
-        ss = s[None, :, None]
-        if self.scheme == "trapezoid":
-            a = a0 + (a1 - a0) * ss / h
-            v = v0 + a0 * ss + (a1 - a0) * ss**2 / (2 * h)
-            q = q0 + v0 * ss + (v1 - v0) * ss**2 / (2 * h)
-        else:
-            a = np.broadcast_to(a0, (K - 1, factor, self.n))
-            v = v0 + a0 * ss
-            q = q0 + v0 * ss
+        q, v, a = self.scheme_object.interpolate(self.q, self.v, self.a, h, s)
         t = (self.t[:-1, None] + s[None, :]).reshape(-1)
         n = self.n
 
@@ -115,26 +113,19 @@ class Trajectory:
         }
 
 
-def integrate(a: np.ndarray, q0: np.ndarray, v0: np.ndarray, h: float, scheme: str):
-    """Positions and rates ``(K, n)`` that the scheme implies for accelerations ``a``."""
-    a = np.asarray(a, dtype=float)
-    if scheme == "trapezoid":
-        dv = 0.5 * h * (a[:-1] + a[1:])
-    elif scheme == "euler":
-        dv = h * a[:-1]
-    else:
-        raise InputError(f"scheme must be one of {', '.join(SCHEMES)}, got {scheme!r}")
-    v = np.vstack([v0[None, :], v0[None, :] + np.cumsum(dv, axis=0)])
-    dq = 0.5 * h * (v[:-1] + v[1:]) if scheme == "trapezoid" else h * v[:-1]
-    q = np.vstack([q0[None, :], q0[None, :] + np.cumsum(dq, axis=0)])
-    return q, v
+def integrate(
+    a: np.ndarray, q0: np.ndarray, v0: np.ndarray, h: float, scheme: str | Scheme
+) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and rates ``(K, n)`` that the scheme implies for accelerations ``a``
+    (:meth:`loadcap.schemes.Scheme.integrate`)."""
+    return get_scheme(scheme).integrate(a, q0, v0, h)
 
 
-def terminal_map(nodes: int, h: float, scheme: str) -> tuple[np.ndarray, np.ndarray]:
+def terminal_map(nodes: int, h: float, scheme: str | Scheme) -> tuple[np.ndarray, np.ndarray]:
     """Weights ``(alpha, beta)`` ``(K,)`` with ``v_K = v_0 + alpha.a`` and
     ``q_K = q_0 + (K-1) h v_0 + beta.a`` (per joint) under the scheme."""
     eye = np.eye(nodes)
-    q, v = integrate(eye, np.zeros(nodes), np.zeros(nodes), h, scheme)
+    q, v = get_scheme(scheme).integrate(eye, np.zeros(nodes), np.zeros(nodes), h)
     return v[-1].copy(), q[-1].copy()
 
 
@@ -145,18 +136,19 @@ def project_to_goal(
     goal: np.ndarray,
     goal_velocity: np.ndarray,
     duration: float,
-    scheme: str,
+    scheme: str | Scheme,
 ) -> Trajectory:
     """The accelerations nearest to ``a`` (least squares) whose trajectory meets the goal.
 
-    For ``euler`` the last node's acceleration is zero.
+    A scheme that pins the last acceleration (``euler``) keeps it at zero.
     """
+    scheme = get_scheme(scheme)
     a = np.array(a, dtype=float)
     K, n = a.shape
     h = duration / (K - 1)
     alpha, beta = terminal_map(K, h, scheme)
     B = np.stack([alpha, beta], axis=1)  # (K, 2)
-    if scheme == "euler":
+    if scheme.pins_last_acceleration:
         a[-1] = 0.0
         B[-1] = 0.0
     target_v = goal_velocity - start_velocity
@@ -165,8 +157,8 @@ def project_to_goal(
     for i in range(n):
         residual = np.array([target_v[i], target_q[i]]) - B.T @ a[:, i]
         a[:, i] += B @ np.linalg.solve(gram, residual)
-    q, v = integrate(a, start, start_velocity, h, scheme)
-    return Trajectory(np.linspace(0.0, duration, K), q, v, a, scheme)
+    q, v = scheme.integrate(a, start, start_velocity, h)
+    return Trajectory(np.linspace(0.0, duration, K), q, v, a, scheme.name)
 
 
 def quintic(
@@ -262,7 +254,7 @@ class CheckPoints:
         return out[0], out[1], out[2]
 
 
-def check_points(nodes: int, duration: float, scheme: str, midpoints: bool) -> CheckPoints:
+def check_points(nodes: int, duration: float, scheme: str | Scheme, midpoints: bool) -> CheckPoints:
     """The nodes, plus the ``K - 1`` interval midpoints when ``midpoints``."""
     K = int(nodes)
     h = duration / (K - 1)
@@ -276,18 +268,11 @@ def check_points(nodes: int, duration: float, scheme: str, midpoints: bool) -> C
     right = left + 1
     ones = np.ones(K - 1)
     pad = np.zeros(K)
-    if scheme == "trapezoid":
-        mid = {
-            "q": [("q", left, ones), ("v", left, 3 * h / 8 * ones), ("v", right, h / 8 * ones)],
-            "v": [("v", left, ones), ("a", left, 3 * h / 8 * ones), ("a", right, h / 8 * ones)],
-            "a": [("a", left, 0.5 * ones), ("a", right, 0.5 * ones)],
-        }
-    else:
-        mid = {
-            "q": [("q", left, ones), ("v", left, h / 2 * ones)],
-            "v": [("v", left, ones), ("a", left, h / 2 * ones)],
-            "a": [("a", left, ones)],
-        }
+    node_of = (left, right)
+    mid = {
+        kind: [(src, node_of[offset], weight * ones) for src, offset, weight in terms]
+        for kind, terms in get_scheme(scheme).midpoint_stencil(h).items()
+    }
     full = {}
     for kind in ("q", "v", "a"):
         at_nodes = np.concatenate([k, np.zeros(K - 1, dtype=int)])
