@@ -27,6 +27,10 @@ too.  Options:
     the rows that bound the speed alone (``c_tau = 0``, e.g. the box model's
     ``|qdot| <= velocity``) also at each interval's Bernstein control point of the quadratic
     rate, ``v_k + h a_k / 2`` (linear): with the nodes this bounds the whole curve.
+``range_control_points``
+    the finite joint ranges also at each interval's middle control point of the quadratic
+    position, ``q_k + h v_k / 2``.  loadcap enforces both control-point families with the
+    trapezoid (since add92d3).
 ``held_ends``
     the payload is held still at the start and at the goal: the static torque
     ``RNEA(q_end, 0, 0; m)`` (gravity of arm and payload) satisfies every row with ``v = 0``,
@@ -276,6 +280,23 @@ class CasadiRNEA:
         return cls(robot.model, robot.payload_joint_id, unit_payload(robot, task.payload))
 
 
+# ---------------------------------------------------------------------- static payload
+def static_payload(task, q: np.ndarray) -> float:
+    """Largest payload (kg) held still at pose ``q``: every row of ``g(q) + m g_1(q)``
+    (``v = 0``) within its limit, in closed form; 0 when the arm cannot hold itself there,
+    ``inf`` when no row tightens with the mass."""
+    rnea = CasadiRNEA.of_task(task).function()
+    zero = np.zeros(task.n)
+    g0 = np.array(rnea(q, zero, zero, 0.0)).reshape(-1)
+    g1 = np.array(rnea(q, zero, zero, 1.0)).reshape(-1) - g0
+    c_tau, _, rhs = (np.asarray(x, dtype=float) for x in task.actuators.inequalities())
+    use0, slope = c_tau * g0 / rhs, c_tau * g1 / rhs  # (R, n)
+    if np.any(use0 > 1):
+        return 0.0
+    rising = slope > 0
+    return float(np.min((1 - use0[rising]) / slope[rising])) if rising.any() else np.inf
+
+
 # ---------------------------------------------------------------------- the NLP
 @dataclass
 class Formulation:
@@ -284,6 +305,12 @@ class Formulation:
     midpoints: bool = True
     held_ends: bool = True
     speed_control_points: bool = True
+    range_control_points: bool = True
+
+    @classmethod
+    def nodes_only(cls, held_ends: bool = True) -> Formulation:
+        """Every limit at the nodes only (no midpoints, no control points)."""
+        return cls(False, held_ends, False, False)
 
     @property
     def label(self) -> str:
@@ -385,6 +412,10 @@ def build_nlp(task, formulation: Formulation, nodes: int | None = None):
         Vb = V[:, :-1] + h / 2 * A[:, :-1]
         for r, i in zip(*np.nonzero(speed_only), strict=True):
             add(c_v[r, i] / rhs[r, i] * Vb[int(i), :], -np.inf, 1.0)
+    if formulation.range_control_points and K > 1:
+        Qb = Q[:, :-1] + h / 2 * V[:, :-1]
+        for i in finite:
+            add(Qb[int(i), :], lower[i], upper[i])
     if formulation.held_ends:
         zero = np.zeros(n)
         static_rows = np.flatnonzero((c_tau != 0).any(axis=1))

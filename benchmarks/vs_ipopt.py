@@ -57,7 +57,7 @@ from _common import (  # noqa: E402
     fmt_g,
 )
 from _common import parse_args as _parse_args  # noqa: E402
-from _ipopt import Formulation, IpoptResult, solve_ipopt  # noqa: E402
+from _ipopt import Formulation, IpoptResult, solve_ipopt, static_payload  # noqa: E402
 
 import loadcap  # noqa: E402
 
@@ -117,8 +117,8 @@ CASES = (
     Case("UR5 pick-and-place (6)", _from_file(UR5_TASK)),
     Case("Panda transfer (7)", _from_file(PANDA_TASK)),
     Case(
-        "UR10 transfer (6)",
-        _quick_form("ur10", "tool0", (0, -90, 90, -90, -90, 0), (90, -60, 60, -90, -90, 0), 1.5),
+        "UR10 fast transfer (6)",
+        _quick_form("ur10", "tool0", (0, -90, 90, -90, -90, 0), (90, -60, 60, -90, -90, 0), 0.75),
     ),
     Case(
         "Kinova, 3 continuous joints (6)",
@@ -241,9 +241,11 @@ def _ipopt_fields(prefix: str, res: IpoptResult) -> dict:
 def ipopt_row(task: loadcap.Task, held: bool) -> dict:
     """IPOPT with the limits at nodes and midpoints, and at the nodes only."""
     row = {}
-    for prefix, midpoints in (("mid", True), ("nodes", False)):
-        res = solve_ipopt(task, Formulation(midpoints=midpoints, held_ends=held))
-        row.update(_ipopt_fields(prefix, res))
+    for prefix, formulation in (
+        ("mid", Formulation(held_ends=held)),
+        ("nodes", Formulation.nodes_only(held_ends=held)),
+    ):
+        row.update(_ipopt_fields(prefix, solve_ipopt(task, formulation)))
     return row
 
 
@@ -262,11 +264,16 @@ def ratios(row: dict) -> dict:
 def run_case(case: Case, workdir: Path, has_ends: bool) -> dict[str, dict]:
     """The row of each formulation (``classic`` only where its optimum differs)."""
     task = case.task()
-    base = {"task": case.label, "dof": task.n, "nodes": task.settings.nodes}
+    static = min(static_payload(task, task.start), static_payload(task, task.goal))
+    base = {"task": case.label, "dof": task.n, "nodes": task.settings.nodes, "static": static}
     rows = {}
     for name, held in FORMULATIONS.items():
         row = dict(base, formulation=name)
         row.update(ipopt_row(task, held))
+        if held:
+            # the held optimum is capped by the static payload; equal means holding binds
+            binds = row["mid_raw_payload"] >= static * (1 - SAME_ANSWER)
+            row["limited_by"] = "holding" if binds else "motion"
         if name == "classic":
             held_mid = rows["held"]["mid_raw_payload"]
             if abs(row["mid_raw_payload"] - held_mid) <= SAME_ANSWER * max(1.0, abs(held_mid)):
@@ -300,6 +307,16 @@ def _ipopt_payload(prefix: str) -> Callable[[dict], str]:
     return fmt
 
 
+def _wall(prefix: str) -> Callable[[dict], str]:
+    """``total (build + solve)`` seconds."""
+
+    def fmt(row: dict) -> str:
+        total, build, solve = (row[f"{prefix}_{k}"] for k in ("wall", "build", "solve"))
+        return f"{total:.1f} ({build:.1f}+{solve:.1f})"
+
+    return fmt
+
+
 class RowColumn(Column):
     """A column printed from the whole row."""
 
@@ -315,6 +332,8 @@ COLUMNS = [
     Column("task", "task"),
     Column("DOF", "dof"),
     Column("nodes", "nodes"),
+    Column("static payload (kg)", "static", "{:.4f}"),
+    Column("limited by", "limited_by"),
     Column("loadcap status", "lc_status"),
     Column("subproblems", "lc_subproblems"),
     Column("loadcap payload (kg)", "lc_payload", "{:.4f}"),
@@ -323,9 +342,9 @@ COLUMNS = [
     Column("final grid", "lc_grid"),
     RowColumn("IPOPT payload (kg)", "mid_payload", _ipopt_payload("mid")),
     Column("IPOPT iterations", "mid_iterations"),
-    Column("IPOPT wall (s)", "mid_wall", "{:.1f}"),
+    RowColumn("IPOPT wall (s) (build+solve)", "mid_wall", _wall("mid")),
     RowColumn("IPOPT nodes-only payload (kg)", "nodes_payload", _ipopt_payload("nodes")),
-    Column("nodes-only wall (s)", "nodes_wall", "{:.1f}"),
+    RowColumn("nodes-only wall (s) (build+solve)", "nodes_wall", _wall("nodes")),
     Column("payload loadcap/IPOPT", "payload_ratio", "{:.3%}"),
     Column("time loadcap/nodes-only", "time_ratio", fmt_g(3)),
 ]
@@ -334,6 +353,8 @@ CSV_KEYS = [
     "formulation",
     "dof",
     "nodes",
+    "static",
+    "limited_by",
     "lc_status",
     "lc_subproblems",
     "lc_payload",
@@ -377,15 +398,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     report.add(
         "Each row in one run: loadcap (`loadcap solve TASK.toml --out result.json`, default "
         "settings, whole process timed from outside; in-process = `timing_s['total']`) and an "
-        "independent CasADi + IPOPT transcription of the same problem (same nodes, trapezoid, "
-        "the same actuator rows and ranges at the nodes and the interval midpoints, speed-only "
-        "rows also at each interval's Bernstein control point `v_k + h a_k / 2`; IPOPT tol "
-        "1e-8, MUMPS, exact Hessian, started from loadcap's quintic with m = 0). IPOPT wall = "
-        "building the CasADi expressions and solver (`expand`) + solving, in this process. "
-        "*Nodes-only*: IPOPT with the limits at the nodes only. payload ratio = loadcap / IPOPT "
-        "(nodes and midpoints); time ratio = loadcap whole process / IPOPT nodes-only wall. "
-        "An IPOPT payload is shown with its status when IPOPT did not succeed or its answer "
-        "violates a constraint by more than 1e-6."
+        "independent CasADi + IPOPT transcription of the same problem (`benchmarks/_ipopt.py`: "
+        "same nodes, trapezoid, the same actuator rows and ranges at the nodes and the "
+        "interval midpoints, speed-only rows at each interval's Bernstein control point "
+        "`v_k + h a_k / 2` and ranges at `q_k + h v_k / 2`; IPOPT tol 1e-8, MUMPS, exact "
+        "Hessian, started from loadcap's quintic with m = 0). IPOPT wall = building the "
+        "CasADi expressions and solver (`expand`, symbolic exact Hessian) + solving, in this "
+        "process. *Nodes-only*: every limit at the nodes only (no midpoints, no control "
+        "points). payload ratio = loadcap / IPOPT (nodes and midpoints, the same problem); "
+        "time ratio = loadcap whole process / IPOPT nodes-only wall. *Static payload*: the "
+        "least of what the arm holds still at the start and at the goal (closed form); "
+        "*limited by holding* when IPOPT's held-ends optimum equals it. An IPOPT payload is "
+        "shown with its status when IPOPT did not succeed or its answer violates a "
+        "constraint by more than 1e-6. The machine is shared (2 cores, other jobs running): "
+        "times are single runs under the load printed at the end."
     )
     report.add()
     report.add(

@@ -222,22 +222,29 @@ def peak_speed_use(task, res) -> float:
     return float(np.max(np.abs(v) / task.actuators.speed_limits))
 
 
-def test_speed_rows_at_the_control_points():
+def test_rows_at_the_control_points():
     K = 10
     task = wrist_turn_task(K, 1.12)
     n, h = task.n, 1.12 / (K - 1)
-    off = _ipopt.Formulation(midpoints=False, held_ends=False, speed_control_points=False)
-    on = _ipopt.Formulation(midpoints=False, held_ends=False, speed_control_points=True)
+    off = _ipopt.Formulation.nodes_only(held_ends=False)
+    on = _ipopt.Formulation(midpoints=False, held_ends=False)
     g_off = _ipopt.build_nlp(task, off)[0]["g"]
-    nlp, x0, *_ = _ipopt.build_nlp(task, on)
-    # the extra rows: +-v / velocity at v_k + h a_k / 2, for every joint and interval
-    assert nlp["g"].numel() - g_off.numel() == 2 * n * (K - 1)
+    nlp, x0, _, _, lbg, ubg, _ = _ipopt.build_nlp(task, on)
+    # the extra rows: +-v / velocity at v_k + h a_k / 2, and the ranges at q_k + h v_k / 2,
+    # for every joint and interval (the UR5's ranges are all finite)
+    assert nlp["g"].numel() - g_off.numel() == 3 * n * (K - 1)
     x = np.random.default_rng(SEED).normal(size=x0.size)
     g = np.array(casadi.Function("g", [nlp["x"]], [nlp["g"]])(x)).reshape(-1)
-    _, _, v, a = (x[0], *(x[1:].reshape(3, K, n)))
+    _, q, v, a = (x[0], *(x[1:].reshape(3, K, n)))
     b = (v[:-1] + h / 2 * a[:-1]) / task.actuators.velocity  # (K-1, n)
-    expected = np.concatenate([(sign * b[:, i]) for sign in (1, -1) for i in range(n)])
+    c = q[:-1] + h / 2 * v[:-1]
+    expected = np.concatenate(
+        [sign * b[:, i] for sign in (1, -1) for i in range(n)] + [c[:, i] for i in range(n)]
+    )
     np.testing.assert_allclose(g[g_off.numel() :], expected, rtol=1e-12, atol=1e-12)
+    extra = slice(g_off.numel() + 2 * n * (K - 1), None)
+    np.testing.assert_array_equal(lbg[extra], np.repeat(task.robot.limits.lower, K - 1))
+    np.testing.assert_array_equal(ubg[extra], np.repeat(task.robot.limits.upper, K - 1))
     # with them (and the nodes) the whole quadratic rate of the answer keeps within the
     # limit; here the wrist runs close to it
     res = _ipopt.solve_ipopt(task, _ipopt.Formulation(held_ends=False))
