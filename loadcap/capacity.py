@@ -159,9 +159,11 @@ def control_speed_use(trajectory: Trajectory, actuators: ActuatorModel) -> np.nd
     empty array for euler (its rate is linear between nodes)."""
     r_idx, i_idx, coef = speed_only_rows(actuators)
     R = actuators.inequalities()[0].shape[0]
-    if trajectory.scheme != "trapezoid" or trajectory.nodes < 2:
+    t = trajectory
+    control = None if t.nodes < 2 else t.scheme_object.control_points(t.q, t.v, t.a, t.step)
+    if control is None:
         return np.zeros((0, R, trajectory.n))
-    control = trajectory.v[:-1] + 0.5 * trajectory.step * trajectory.a[:-1]
+    control = control[1]  # the rate's
     use = np.full((trajectory.nodes - 1, R, trajectory.n), -np.inf)
     use[:, r_idx, i_idx] = coef[None, :] * control[:, i_idx]
     return use
@@ -190,11 +192,13 @@ def control_point_excess(
     ``v_k + h a_k / 2`` and the largest excursion (rad, m) of ``q_k + h v_k / 2`` outside
     ``[lower, upper]``.  With the nodes within the limits, zeros here mean the whole
     interpolated curve is (convex hull of the control points).  ``(0, 0)`` for euler."""
-    if trajectory.scheme != "trapezoid" or trajectory.nodes < 2:
+    t = trajectory
+    control = None if t.nodes < 2 else t.scheme_object.control_points(t.q, t.v, t.a, t.step)
+    if control is None:
         return 0.0, 0.0
     control_use = control_speed_use(trajectory, actuators)
     speed = float(max(0.0, np.max(control_use) - 1.0)) if control_use.size else 0.0
-    q_ctl = trajectory.q[:-1] + 0.5 * trajectory.step * trajectory.v[:-1]
+    q_ctl = control[0]
     with np.errstate(invalid="ignore"):
         out = np.maximum(lower - q_ctl, q_ctl - upper)
     out = out[np.isfinite(out)]

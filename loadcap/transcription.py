@@ -61,6 +61,7 @@ from qpsolvers import Problem
 from .actuators import ActuatorModel
 from .capacity import speed_only_rows
 from .dynamics.pinocchio_ import Linearisation
+from .schemes import Scheme, get_scheme
 from .trajectory import CheckPoints, Trajectory, check_points
 
 
@@ -231,8 +232,11 @@ def _per_node(scale, nodes: int, n: int) -> np.ndarray:
     return np.tile(np.broadcast_to(np.asarray(scale, dtype=float), (n,)), nodes)
 
 
-def scheme_rows(layout: Layout, h: float, scheme: str) -> sp.csr_matrix:
-    """Scheme equations ``E x = 0`` (``2 n (K-1)`` rows, plus ``n`` for euler's a_{K-1} = 0)."""
+def scheme_rows(layout: Layout, h: float, scheme: str | Scheme) -> sp.csr_matrix:
+    """Scheme equations ``E x = 0`` (``2 n (K-1)`` rows, plus ``n`` for euler's a_{K-1} = 0):
+    ``x_{k+1} - x_k - sum_j w_j xdot_{k+j} = 0`` for ``(q, v)`` and ``(v, a)``, the weights
+    :meth:`~loadcap.schemes.Scheme.rule_weights`."""
+    scheme = get_scheme(scheme)
     K, n = layout.nodes, layout.n
     k = np.repeat(np.arange(K - 1), n)
     i = np.tile(np.arange(n), K - 1)
@@ -249,18 +253,16 @@ def scheme_rows(layout: Layout, h: float, scheme: str) -> sp.csr_matrix:
     put(r_q, layout.q(k, i), -1.0)
     put(r_v, layout.v(k + 1, i), 1.0)
     put(r_v, layout.v(k, i), -1.0)
-    if scheme == "trapezoid":
-        put(r_q, layout.v(k, i), -h / 2)
-        put(r_q, layout.v(k + 1, i), -h / 2)
-        put(r_v, layout.a(k, i), -h / 2)
-        put(r_v, layout.a(k + 1, i), -h / 2)
-        m_rows = 2 * (K - 1) * n
-    else:
-        put(r_q, layout.v(k, i), -h)
-        put(r_v, layout.a(k, i), -h)
+    weights = scheme.rule_weights(h)
+    for offset, w in weights:
+        put(r_q, layout.v(k + offset, i), -w)
+    for offset, w in weights:
+        put(r_v, layout.a(k + offset, i), -w)
+    m_rows = 2 * (K - 1) * n
+    if scheme.pins_last_acceleration:
         last = np.arange(n)
-        put(2 * (K - 1) * n + last, layout.a(K - 1, last), 1.0)
-        m_rows = 2 * (K - 1) * n + n
+        put(m_rows + last, layout.a(K - 1, last), 1.0)
+        m_rows += n
     return sp.csr_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
         shape=(m_rows, layout.size),
@@ -429,11 +431,14 @@ def speed_control_rows(
     """
     K, n = layout.nodes, layout.n
     _, i_idx, coef = speed_only_rows(actuators)  # (P,) each
-    if trajectory.scheme != "trapezoid" or K < 2 or i_idx.size == 0:
+    if K < 2 or i_idx.size == 0:
+        return _empty_rows(layout)
+    step = trajectory.step
+    w = trajectory.scheme_object.control_weight(step)  # b_k = v_k + w a_k
+    if w is None:
         return _empty_rows(layout)
     P = i_idx.size
-    step = trajectory.step
-    control = trajectory.v[:-1] + 0.5 * step * trajectory.a[:-1]  # (K-1, n)
+    control = trajectory.v[:-1] + w * trajectory.a[:-1]  # (K-1, n)
     use = coef[None, :] * control[:, i_idx]  # (K-1, P)
     row = np.arange((K - 1) * P).reshape(K - 1, P)
     k2 = np.broadcast_to(np.arange(K - 1)[:, None], (K - 1, P))
@@ -441,7 +446,7 @@ def speed_control_rows(
     c2 = np.broadcast_to(coef[None, :], (K - 1, P))
     rows = [row, row]
     cols = [layout.v(k2, i2), layout.a(k2, i2)]
-    vals = [c2, 0.5 * step * c2]
+    vals = [c2, w * c2]
     if layout.restoration:
         rows.append(row)
         cols.append(layout.s_start + k2 * n + i2)  # node k's slack (check point k)
@@ -480,17 +485,19 @@ def range_control_rows(
     """
     K = layout.nodes
     finite = np.flatnonzero(np.isfinite(boundary.lower) & np.isfinite(boundary.upper))
-    if trajectory.scheme != "trapezoid" or K < 2 or finite.size == 0:
+    if K < 2 or finite.size == 0:
+        return _empty_rows(layout)
+    w = trajectory.scheme_object.control_weight(trajectory.step)  # q_k + w v_k
+    if w is None:
         return _empty_rows(layout)
     F = finite.size
-    step = trajectory.step
-    control = (trajectory.q[:-1] + 0.5 * step * trajectory.v[:-1])[:, finite]  # (K-1, F)
+    control = (trajectory.q[:-1] + w * trajectory.v[:-1])[:, finite]  # (K-1, F)
     row = np.arange((K - 1) * F).reshape(K - 1, F)
     k2 = np.broadcast_to(np.arange(K - 1)[:, None], (K - 1, F))
     i2 = np.broadcast_to(finite[None, :], (K - 1, F))
     upper_rows = sp.csr_matrix(
         (
-            np.concatenate([np.ones(row.size), np.full(row.size, 0.5 * step)]),
+            np.concatenate([np.ones(row.size), np.full(row.size, w)]),
             (
                 np.concatenate([row.reshape(-1), row.reshape(-1)]),
                 np.concatenate([layout.q(k2, i2).reshape(-1), layout.v(k2, i2).reshape(-1)]),
