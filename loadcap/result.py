@@ -21,7 +21,13 @@ per degree of freedom, angles for continuous joints; non-finite numbers are ``nu
                           caps the answer (``holding at the goal``, ``the motion``, ...)
 ``iterates``              accepted iterates: iteration and ``payload_kg`` of each, ``tau`` of
                           at most 20 spread over the run, first and last included (for the
-                          figures; :data:`loadcap.solve.ITERATE_TORQUES`)
+                          figures; :data:`loadcap.solve.ITERATE_TORQUES`), on the grid of
+                          the answer
+``grids``                 the grids solved, in order (:mod:`loadcap.continuation`): ``nodes``,
+                          ``purpose`` (``coarse``, ``requested``, ``refined``),
+                          ``subproblems``, ``payload_kg``, ``status``, ``time_s``, and for a
+                          verified grid ``verified`` and ``dense_use_max``; each ``history``
+                          entry names its grid's ``nodes``
 ``verification``          the three checks of :mod:`loadcap.verify`
 ``timing_s``              seconds: ``linearisation``, ``assembly``, ``lp``, ``evaluation``,
                           ``loop`` (the whole iteration), ``verification``, ``total``, and
@@ -101,6 +107,9 @@ class PayloadResult:
     holding : dict
         Static payloads at the start and goal and what limits the answer (see the module
         docstring's ``holding``).
+    grids : list of dict
+        The grids solved, coarsest first, the answer's last (see the module docstring's
+        ``grids``).
     """
 
     status: str
@@ -123,6 +132,7 @@ class PayloadResult:
     version: str = ""
     shortest_feasible_duration_s: float | None = None
     holding: dict = field(default_factory=dict)
+    grids: list = field(default_factory=list)
 
     @property
     def success(self) -> bool:
@@ -160,6 +170,7 @@ class PayloadResult:
             joint_names=list(self.joint_names),
             version=self.version,
             holding=self.holding,
+            grids=self.grids,
         )
         return data
 
@@ -209,6 +220,7 @@ class PayloadResult:
                 version=data.get("version", ""),
                 shortest_feasible_duration_s=None if shortest is None else float(shortest),
                 holding=data.get("holding", {}),
+                grids=data.get("grids", []),
                 **arrays,
             )
         except (KeyError, TypeError, ValueError) as exc:
@@ -267,6 +279,22 @@ class PayloadResult:
             lines.append(f"limited by:      {held['limited_by']}")
         return lines
 
+    def grid_lines(self) -> list[str]:
+        """The summary's line on the grids solved (continuation, refinement)."""
+        if not self.grids:
+            return []
+
+        def phrase(grid: dict) -> str:
+            kg = grid.get("payload_kg")
+            return (
+                f"{grid.get('nodes')} nodes ({grid.get('purpose', '?')}: "
+                f"{grid.get('subproblems')} subproblems, "
+                f"{math.nan if kg is None else kg:.4f} kg, {grid.get('status')}, "
+                f"{grid.get('time_s') or 0.0:.2f} s)"
+            )
+
+        return ["grids:           " + " -> ".join(phrase(g) for g in self.grids)]
+
     def summary(self) -> str:
         """Human-readable summary (what the CLI prints on stdout)."""
         v = self.verification or {}
@@ -278,6 +306,7 @@ class PayloadResult:
             f"iterations:      {self.iterations} LPs",
         ]
         lines += self.holding_lines()
+        lines += self.grid_lines()
         if self.shortest_feasible_duration_s is not None:
             lines.append(
                 f"shortest duration feasible with zero payload: "

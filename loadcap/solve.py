@@ -35,6 +35,14 @@ import numpy as np
 
 from ._version import __version__
 from .capacity import payload_along
+from .continuation import (
+    GridRun,
+    Verdict,
+    grid_schedule,
+    range_tolerance,
+    refine_until_verified,
+    solve_on_grids,
+)
 from .dynamics.pinocchio_ import PinocchioDynamics
 from .errors import LoadcapError
 from .feasibility import boundary_state_problems, search_shortest_duration
@@ -248,6 +256,141 @@ def iterate_records(accepted, keep: int = ITERATE_TORQUES) -> list[dict]:
     return records
 
 
+class _Grids:
+    """Runs the loop on one grid after another (:class:`~loadcap.continuation.GridSolver`),
+    sharing the task's iteration and time budgets, the record of every subproblem (numbered
+    across the grids) and the verification of each grid's answer."""
+
+    def __init__(self, task: Task, dynamics, boundary, callback, clock: float) -> None:
+        self.task = task
+        self.settings = task.settings
+        self.dynamics = dynamics
+        self.boundary = boundary
+        self.callback = callback
+        self.clock = clock
+        self.records: list[IterationRecord] = []
+        self.user_errors: list[BaseException] = []
+        self.offset = 0
+        self.verification_s = 0.0
+        self._hand = None
+        self.holding = (
+            holding_coefficients(dynamics, task.actuators, held_poses(boundary))
+            if task.settings.ends == "held"
+            else None
+        )
+
+    def record(self, rec: IterationRecord) -> None:
+        rec.iteration += self.offset
+        self.records.append(rec)
+        if self.callback is not None:
+            try:
+                self.callback(rec)
+            except BaseException as exc:  # the caller's own error is theirs: re-raised
+                self.user_errors.append(exc)
+                raise
+
+    def spent(self) -> str:
+        s = self.settings
+        if len(self.records) >= s.max_iterations:
+            return "max_iterations"
+        if time.perf_counter() - self.clock > s.time_limit_s:
+            return "time_limit"
+        return ""
+
+    def carries(self, trajectory: Trajectory) -> bool:
+        s = self.settings
+        return payload_along(
+            self.dynamics,
+            trajectory,
+            self.task.actuators,
+            tolerance=s.violation_tolerance,
+            midpoints=s.midpoint_limits,
+            holding=self.holding,
+        ).feasible
+
+    def __call__(self, nodes, start, purpose, settings) -> GridRun:
+        s = self.settings
+        settings = settings.replace(
+            max_iterations=max(1, s.max_iterations - len(self.records)),
+            time_limit_s=max(s.time_limit_s - (time.perf_counter() - self.clock), 1e-12),
+        )
+        self.offset = len(self.records)
+        t0 = time.perf_counter()
+        ilp = PayloadILP(self.dynamics, self.task.actuators, self.boundary, settings, self.record)
+        try:
+            outcome = ilp.run(start)
+        except Exception as exc:
+            if self.user_errors and exc is self.user_errors[-1]:
+                raise
+            outcome = _numerical_failure(ilp, start, self.records[self.offset :], exc)
+        for k, it in enumerate(outcome.accepted):
+            outcome.accepted[k] = (it[0] + self.offset, it[1])
+        status, message = honest_status(outcome, settings)
+        run = GridRun(nodes, purpose, outcome, status, message, time.perf_counter() - t0)
+        run.first_record = self.offset
+        return run
+
+    def hand(self):
+        """The Rodrigues-Lagrange model (built once) and why it is missing."""
+        if self._hand is None:
+            self._hand = hand_model_for(self.task) if self.settings.cross_check else (None, "")
+        return self._hand
+
+    def verify(self, run: GridRun) -> Verdict:
+        """The verification of ``run``'s answer and the status it gives."""
+        t0 = time.perf_counter()
+        try:
+            return self._verdict(run)
+        finally:
+            self.verification_s += time.perf_counter() - t0
+
+    def _verdict(self, run: GridRun) -> Verdict:
+        best = run.outcome.iterate
+        status, message = run.status, run.message
+        if not best.carried.feasible:
+            return Verdict(status, message, None, best.tau)
+        tau_lp = best.tau_lp if best.tau_lp is not None else best.tau
+        try:
+            hand, why = self.hand()
+            check, tau_check = verify(
+                self.dynamics,
+                self.task.actuators,
+                best.trajectory,
+                best.payload_kg,
+                tau_lp,
+                self.settings,
+                hand,
+            )
+        except KeyboardInterrupt:
+            # the answer is kept, unverified: a Ctrl-C must not lose the result
+            msg = "interrupted during the verification; not verified"
+            return Verdict("interrupted", msg, None, best.tau)
+        except Exception as exc:  # a breakdown of the checks must not lose the answer either
+            if status == "converged":
+                status = "unverified"
+            message = f"{message}; the verification failed to run ({type(exc).__name__}: {exc})"
+            return Verdict(status, message, None, best.tau)
+        verification = check.to_dict()
+        if why:
+            verification["cross_check_unavailable"] = why
+        run.verification = {"verified": bool(check.passed), "dense_use_max": check.dense_use_max}
+        if status == "converged" and not check.passed:
+            status = "unverified"
+            message = "the iteration converged but the verification failed: " + "; ".join(
+                check.reasons
+            )
+        return Verdict(status, message, check, tau_check, verification)
+
+
+def _total_timing(runs: list[GridRun]) -> dict[str, float]:
+    """The loop's timings summed over the grids, s."""
+    timing: dict[str, float] = {}
+    for run in runs:
+        for key, value in run.outcome.timing_s.items():
+            timing[key] = timing.get(key, 0.0) + value
+    return timing
+
+
 def solve(
     task: Task,
     initial: Trajectory | None = None,
@@ -299,31 +442,13 @@ def solve(
         else None,
     )
 
-    records: list[IterationRecord] = []
-    user_errors: list[BaseException] = []
+    grids = _Grids(task, dynamics, boundary, callback, clock)
 
-    def record(rec: IterationRecord) -> None:
-        records.append(rec)
-        if callback is not None:
-            try:
-                callback(rec)
-            except BaseException as exc:  # the caller's own error is theirs: re-raised
-                user_errors.append(exc)
-                raise
+    def start_on(nodes: int) -> Trajectory:
+        return guess if nodes == settings.nodes else starting_on_grid(task, nodes, initial)
 
-    ilp = PayloadILP(dynamics, task.actuators, boundary, settings, record)
-    try:
-        outcome = ilp.run(guess)
-    except Exception as exc:
-        if user_errors and exc is user_errors[-1]:
-            raise
-        outcome = _numerical_failure(ilp, guess, records, exc)
-    best = outcome.iterate
-    status, message = honest_status(outcome, settings)
-    if status == "stalled":  # the loop's one-line reason, with what to try next
-        message = Status.STALLED.text
-    timing = dict(outcome.timing_s)
-
+    runs = solve_on_grids(grid_schedule(settings.nodes, settings), start_on, grids, settings)
+    status = runs[-1].status
     search = None
     if status == "infeasible":
         t_search = time.perf_counter()
@@ -331,63 +456,85 @@ def solve(
         search = search_shortest_duration(
             task, known_infeasible=True, time_budget_s=max(remaining, 0.0)
         )
-        message += _duration_clause(search)
-        timing["duration_search"] = time.perf_counter() - t_search
-
-    t_verify = time.perf_counter()
-    tau_lp = best.tau_lp if best.tau_lp is not None else best.tau
-    verification = {}
-    tau_check = best.tau
-    if best.carried.feasible:
-        try:
-            hand, why = hand_model_for(task) if settings.cross_check else (None, "")
-            check, tau_check = verify(
-                dynamics, task.actuators, best.trajectory, best.payload_kg, tau_lp, settings, hand
-            )
-        except KeyboardInterrupt:
-            # the answer is kept, unverified: a Ctrl-C must not lose the result
-            status, message = "interrupted", "interrupted during the verification; not verified"
-        except Exception as exc:  # a breakdown of the checks must not lose the answer either
-            if status == "converged":
-                status = "unverified"
-            message = f"{message}; the verification failed to run ({type(exc).__name__}: {exc})"
-        else:
-            verification = check.to_dict()
-            if why:
-                verification["cross_check_unavailable"] = why
-            if status == "converged" and not check.passed:
-                status = "unverified"
-                message = "the iteration converged but the verification failed: " + "; ".join(
-                    check.reasons
-                )
-    timing["verification"] = time.perf_counter() - t_verify
+        runs[-1].message += _duration_clause(search)
+        duration_search_s = time.perf_counter() - t_search
+    verdict = grids.verify(runs[-1])
+    limits = robot.limits
+    verdict = refine_until_verified(
+        runs,
+        verdict,
+        grids.verify,
+        grids,
+        start_on,
+        settings,
+        range_tolerance(limits.lower, limits.upper),
+    )
+    status, message = verdict.status, verdict.message
+    if status == "stalled":  # the loop's one-line reason, with what to try next
+        message = Status.STALLED.text
+    timing = _total_timing(runs)
+    if search is not None:
+        timing["duration_search"] = duration_search_s
+    timing["verification"] = grids.verification_s
     timing["total"] = time.perf_counter() - clock
     if status != "converged" and not message:
         message = status_text(status)
+    return _result(grids, runs, verdict, status, message, guess, before, ends, search, timing)
 
+
+def starting_on_grid(task: Task, nodes: int, initial: Trajectory | None) -> Trajectory:
+    """:func:`starting_trajectory` on a grid of ``nodes`` nodes (a continuation level)."""
+    return starting_trajectory(task.with_settings(nodes=nodes), initial)
+
+
+def _result(grids, runs, verdict, status, message, guess, before, ends, search, timing):
+    """The :class:`PayloadResult` of the last grid's answer.
+
+    The starting trajectory and its payload are those of the requested grid, except when the
+    solve ended on a coarse grid (a budget or failure stop): then those of that grid, so that
+    the answer and its "before" are on the same grid.
+    """
+    task = grids.task
+    final = runs[-1]
+    outcome = final.outcome
+    best = outcome.iterate
+    if final.purpose == "coarse":
+        start = outcome.initial
+        before_kg = float(start.payload_kg) if start.carried.feasible else 0.0
+        initial_traj, initial_tau = start.trajectory, start.tau
+    else:
+        before_kg = float(before.payload_kg) if before.feasible else 0.0
+        initial_traj = guess
+        first = runs[0].outcome.initial
+        initial_tau = first.tau if runs[0].nodes == guess.nodes else None
+        if initial_tau is None:
+            initial_tau = grids.dynamics.inverse_dynamics(guess.q, guess.v, guess.a, before_kg)
     payload_kg = float(best.payload_kg) if best.carried.feasible else 0.0
-    holding = holding_report(settings.ends, ends, payload_kg, boundary)
+    boundary = Boundary.of_task(task)
+    holding = holding_report(task.settings.ends, ends, payload_kg, boundary)
     traj = best.trajectory
-    initial_tau = outcome.initial.tau if outcome.initial.tau is not None else np.zeros_like(guess.q)
+    tau_lp = best.tau_lp if best.tau_lp is not None else best.tau
+    history = [{**rec.to_dict(), "nodes": run.nodes} for run in runs for rec in run.outcome.history]
     return PayloadResult(
         status=status,
         message=message,
         payload_kg=payload_kg,
-        payload_before_kg=float(before.payload_kg) if before.feasible else 0.0,
+        payload_before_kg=before_kg,
         t=traj.t.copy(),
         q=traj.q.copy(),
         v=traj.v.copy(),
         a=traj.a.copy(),
         tau=np.asarray(tau_lp, dtype=float),
-        tau_check=np.asarray(tau_check, dtype=float),
-        initial={**guess.to_dict(), "tau": np.asarray(initial_tau).tolist()},
-        history=[r.to_dict() for r in outcome.history],
+        tau_check=np.asarray(verdict.tau_check, dtype=float),
+        initial={**initial_traj.to_dict(), "tau": np.asarray(initial_tau).tolist()},
+        history=history,
         iterates=iterate_records(outcome.accepted),
-        verification=verification,
+        verification=verdict.verification,
         timing_s=timing,
         task=task.to_dict(),
-        joint_names=list(robot.joint_names),
+        joint_names=list(task.robot.joint_names),
         version=__version__,
         shortest_feasible_duration_s=None if search is None else search.duration_s,
         holding=holding,
+        grids=[run.to_dict() for run in runs],
     )

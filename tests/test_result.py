@@ -73,11 +73,14 @@ def test_round_trip_of_other_results(seed_40, changes):
 
 
 def _strip_timings(data: dict) -> dict:
-    """The JSON without what measures time: ``timing_s``, LP times, simulation time."""
+    """The JSON without what measures time: ``timing_s``, LP times, simulation time, the
+    grids' times."""
     data = copy.deepcopy(data)
     data.pop("timing_s")
     for record in data["history"]:
         record.pop("lp_time_s")
+    for grid in data["grids"]:
+        grid.pop("time_s")
     data["verification"].get("simulation", {}).pop("time_s", None)
     return data
 

@@ -1,0 +1,401 @@
+"""The grids a solve runs on: coarse-to-fine continuation and refinement until verified.
+
+Continuation (``grid_continuation``)
+    The successive LP costs, per subproblem, about linearly in the number of nodes ``K``,
+    and most of its subproblems are spent far from the answer.  So the task is first solved
+    on coarser grids, each answer interpolated onto the next grid as its start, and the
+    requested grid only finishes the job from a near-optimal start.  The schedule
+    (:func:`grid_schedule`) divides the number of intervals by ``grid_ratio`` per level,
+    down to no fewer than ``coarse_nodes`` nodes: 100 nodes with the defaults (ratio 4, 25
+    nodes) gives ``26 -> 100``, ratio 2 and 13 nodes ``14 -> 26 -> 51 -> 100``; a level is
+    added only when it has at most two thirds of the intervals of the next.  A coarse grid
+    only has to give a good start, so it stops at the looser
+    ``coarse_improvement_tolerance``.
+
+Refinement (``max_refinements``, ``max_nodes``)
+    The verification's mesh-dependent checks (the dense-grid limit check and the joint
+    ranges between the check points, :mod:`loadcap.verify`) fail when the grid is too coarse
+    for the answer's switching structure, not because the answer is wrong.  When a
+    converged answer fails the verification *only* on such checks, the whole grid is refined
+    (:func:`refined_nodes`: ``K -> 2 K - 1``, every old node stays a node, capped by
+    ``max_nodes``), the answer interpolated onto it and solved again from there, and
+    verified again; up to ``max_refinements`` times.  ``unverified`` is then reported only
+    when the cap is reached (or when a check that a finer grid cannot fix fails: the
+    correction torques, the limits at the nodes).  The transcription's grids are uniform,
+    so the whole grid is refined rather than where the excess is.
+
+Interpolation (:func:`transfer`)
+    The accelerations are sampled as the scheme implies them between the nodes (linear for
+    ``trapezoid``, held for ``euler``), re-integrated through the scheme on the new grid and
+    projected (least squares) onto the end state the answer reaches, so the new start
+    satisfies the scheme and the goal exactly; its payload is then computed on the new
+    grid's own check points (:mod:`loadcap.capacity`).
+
+Budgets: the iteration and time limits are shared by all the grids.  A grid that stops on
+a budget or a failure (``max_iterations``, ``time_limit``, ``lp_failure``,
+``numerical_failure``, ``interrupted``) ends the solve with its own answer, on its own grid;
+a coarse grid that finds the motion ``infeasible`` hands over to the requested grid, which
+starts afresh from its own starting trajectory (a coarse grid proves nothing about a finer
+one); ``stalled`` still hands over its best iterate.  Every grid is reported in
+:attr:`loadcap.result.PayloadResult.grids`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from .ilp import ILPOutcome
+from .settings import SolverSettings
+from .trajectory import Trajectory, project_to_goal
+from .verify import RANGE_TOLERANCE, Verification
+
+#: statuses after which no further grid is worth solving: a budget is spent or something broke
+STOPS = ("max_iterations", "time_limit", "lp_failure", "numerical_failure", "interrupted")
+
+
+@dataclass
+class GridRun:
+    """One grid's solve.
+
+    Attributes
+    ----------
+    nodes : int
+        Nodes K of the grid.
+    purpose : {"coarse", "requested", "refined"}
+        A continuation level, the grid the settings ask for, or a refinement of it.
+    outcome : ILPOutcome
+        What the trust-region loop returned on this grid.
+    status, message : str
+        The loop's status and message (after :func:`loadcap.solve.honest_status`).
+    time_s : float, s
+        Wall time of this grid's loop.
+    verification : dict
+        Set when the grid's answer was verified: ``verified``, ``dense_use_max``.
+    first_record : int
+        Subproblems the solve had recorded before this grid's first.
+    """
+
+    nodes: int
+    purpose: str
+    outcome: ILPOutcome
+    status: str
+    message: str
+    time_s: float
+    verification: dict = field(default_factory=dict)
+    #: how many subproblems the solve had recorded before this grid's first
+    first_record: int = 0
+
+    @property
+    def subproblems(self) -> int:
+        """Subproblems (LPs and second-order steps) solved on this grid."""
+        return len(self.outcome.history)
+
+    @property
+    def payload_kg(self) -> float:
+        best = self.outcome.iterate
+        return float(best.payload_kg) if best.carried.feasible else 0.0
+
+    def to_dict(self) -> dict:
+        """The result's ``grids`` entry."""
+        data = {
+            "nodes": self.nodes,
+            "purpose": self.purpose,
+            "subproblems": self.subproblems,
+            "payload_kg": self.payload_kg,
+            "status": self.status,
+            "time_s": self.time_s,
+        }
+        data.update(self.verification)
+        return data
+
+
+class GridSolver(Protocol):
+    """What runs one grid (:func:`loadcap.solve.solve` gives it): the loop on that grid,
+    with the budgets that are left."""
+
+    def spent(self) -> str:
+        """``""`` while iterations and time are left, else the status the spent budget gives
+        (``max_iterations`` or ``time_limit``)."""
+        ...
+
+    def carries(self, trajectory: Trajectory) -> bool:
+        """Some payload (zero included) meets every limit along ``trajectory`` on its grid."""
+        ...
+
+    def __call__(
+        self, nodes: int, start: Trajectory, purpose: str, settings: SolverSettings
+    ) -> GridRun:
+        """The loop on a grid of ``nodes`` nodes from ``start``, with ``settings``."""
+        ...
+
+
+def grid_schedule(nodes: int, settings: SolverSettings) -> list[int]:
+    """The grids of a solve, coarsest first, ending with the requested ``nodes``.
+
+    Each coarser level has ``ceil((K - 1) / grid_ratio) + 1`` nodes, but no fewer than
+    ``coarse_nodes``, and is kept only when it has at most two thirds of the intervals of the
+    level above it.  Without ``grid_continuation`` the schedule is ``[nodes]``.
+    """
+    schedule = [int(nodes)]
+    if not settings.grid_continuation:
+        return schedule
+    while True:
+        last = schedule[-1]
+        coarser = max(settings.coarse_nodes, math.ceil((last - 1) / settings.grid_ratio) + 1)
+        if 3 * (coarser - 1) > 2 * (last - 1):
+            break
+        schedule.append(coarser)
+        if coarser == settings.coarse_nodes:
+            break
+    return schedule[::-1]
+
+
+def grid_settings(settings: SolverSettings, nodes: int, purpose: str) -> SolverSettings:
+    """The settings of one grid: its nodes, and on a coarse grid the looser stopping rule."""
+    changes: dict = {"nodes": int(nodes)}
+    if purpose == "coarse":
+        changes["improvement_tolerance"] = max(
+            settings.improvement_tolerance, settings.coarse_improvement_tolerance
+        )
+    return settings.replace(**changes)
+
+
+def transfer(trajectory: Trajectory, nodes: int) -> Trajectory:
+    """``trajectory`` on a uniform grid of ``nodes`` nodes, the scheme exact on it.
+
+    The accelerations are sampled as the scheme implies them between the old nodes (linear
+    for ``trapezoid``, held over ``[t_k, t_{k+1})`` for ``euler``), re-integrated from the
+    start state and projected (least squares) onto the end state the trajectory reaches.
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        ``K`` nodes.
+    nodes : int
+        Nodes of the new grid (>= 2).
+
+    Returns
+    -------
+    Trajectory
+        ``nodes`` nodes, same duration, scheme, start and end state.
+    """
+    t_new = np.linspace(trajectory.t[0], trajectory.t[-1], int(nodes))
+    if trajectory.scheme == "trapezoid":
+        a = np.stack(
+            [np.interp(t_new, trajectory.t, trajectory.a[:, i]) for i in range(trajectory.n)],
+            axis=1,
+        )
+    else:
+        h = trajectory.step
+        k = np.clip(np.floor((t_new - trajectory.t[0]) / h + 1e-9).astype(int), 0, None)
+        a = trajectory.a[np.minimum(k, trajectory.nodes - 2)]
+    return project_to_goal(
+        a,
+        trajectory.q[0],
+        trajectory.v[0],
+        trajectory.q[-1],
+        trajectory.v[-1],
+        trajectory.duration,
+        trajectory.scheme,
+    )
+
+
+def warm_start(run: GridRun, nodes: int, solver: GridSolver, tries: int = 8) -> Trajectory | None:
+    """The start on a grid of ``nodes`` nodes from ``run``'s answer: its best iterate
+    interpolated (:func:`transfer`), or, when that carries no payload on the new grid, the
+    latest of its other accepted iterates that does (at most ``tries`` in all); None when
+    none does.
+
+    An optimum is often squeezed from both sides (a row whose use grows with the mass caps
+    the payload, another whose use falls with it bounds it from below, both tight); moved
+    onto other check points its payload interval can be empty, and the restoration phase
+    that would then start works at zero payload, far from the answer.  An earlier iterate is
+    less tight.
+    """
+    best = run.outcome.iterate
+    candidates = [best] + [it for _, it in reversed(run.outcome.accepted) if it is not best]
+    for it in candidates[:tries]:
+        if not it.carried.feasible:
+            continue
+        start = transfer(it.trajectory, nodes)
+        if solver.carries(start):
+            return start
+    return None
+
+
+def solve_on_grids(
+    schedule: list[int],
+    start_on: Callable[[int], Trajectory],
+    run: GridSolver,
+    settings: SolverSettings,
+) -> list[GridRun]:
+    """Solve on each grid of ``schedule`` in turn, each from the previous grid's answer.
+
+    Parameters
+    ----------
+    schedule : list of int
+        Nodes of the grids, coarsest first (:func:`grid_schedule`).
+    start_on : callable(nodes) -> Trajectory
+        The starting trajectory of the first grid (and of the requested grid after a
+        coarse grid found the motion infeasible).
+    run : GridSolver
+    settings : SolverSettings
+        The task's settings.
+
+    Returns
+    -------
+    list of GridRun
+        One per grid solved; the last one's answer is the answer (see the module docstring
+        for when the schedule ends early).
+    """
+    runs: list[GridRun] = []
+    start = start_on(schedule[0])
+    for j, nodes in enumerate(schedule):
+        purpose = "requested" if j == len(schedule) - 1 else "coarse"
+        spent = run.spent()
+        if runs and spent:  # the budget went on the coarse grids: their answer is the answer
+            last = runs[-1]
+            last.status = spent
+            last.message = (
+                f"the {'iteration' if spent == 'max_iterations' else 'time'} limit was reached "
+                f"on the coarse grid of {last.nodes} nodes, before the requested {schedule[-1]}"
+            )
+            break
+        current = run(nodes, start, purpose, grid_settings(settings, nodes, purpose))
+        runs.append(current)
+        if current.status in STOPS or purpose == "requested":
+            break
+        start = None
+        if current.status != "infeasible":
+            start = warm_start(current, schedule[j + 1], run)
+        if start is None:
+            # a coarse grid proves nothing about a finer one: the requested grid starts afresh
+            last = schedule[-1]
+            if not run.spent():
+                runs.append(
+                    run(
+                        last,
+                        start_on(last),
+                        "requested",
+                        grid_settings(settings, last, "requested"),
+                    )
+                )
+            break
+    return runs
+
+
+@dataclass
+class Verdict:
+    """The status of an answer after its verification.
+
+    Attributes
+    ----------
+    status, message : str
+    check : Verification or None
+        None when the verification did not run (or failed to).
+    tau_check : (K, n) array, N m
+        Correction torques of the answer.
+    verification : dict
+        The result's ``verification`` entry.
+    """
+
+    status: str
+    message: str
+    check: Verification | None
+    tau_check: np.ndarray
+    verification: dict = field(default_factory=dict)
+
+
+def refine_until_verified(
+    runs: list[GridRun],
+    verdict: Verdict,
+    verify_run: Callable[[GridRun], Verdict],
+    run: GridSolver,
+    start_on: Callable[[int], Trajectory],
+    settings: SolverSettings,
+    tolerance_range: float,
+) -> Verdict:
+    """Refine the grid while the answer fails only the mesh checks (module docstring).
+
+    ``runs`` gets one :class:`GridRun` per refinement, started from the last answer
+    (:func:`warm_start`, or ``start_on(nodes)`` when nothing transfers); returns the verdict
+    on the last.
+    """
+    refinements = 0
+    first_reasons = list(verdict.check.reasons) if verdict.check is not None else []
+    while (
+        verdict.status == "unverified"
+        and verdict.check is not None
+        and refinable(verdict.check, tolerance_range, settings)
+    ):
+        finer = refined_nodes(runs[-1].nodes, settings)
+        spent = run.spent()
+        if refinements >= settings.max_refinements or finer is None or spent:
+            verdict.message += refinement_stop_clause(runs, settings, spent)
+            break
+        start = warm_start(runs[-1], finer, run)
+        if start is None:  # nothing transfers: the refined grid starts afresh
+            start = start_on(finer)
+        runs.append(run(finer, start, "refined", grid_settings(settings, finer, "refined")))
+        refinements += 1
+        verdict = verify_run(runs[-1])
+    if refinements and verdict.status == "converged":
+        requested = next(r.nodes for r in runs if r.purpose == "requested")
+        verdict.message += (
+            f"; verified on a grid refined to {runs[-1].nodes} nodes (on the requested "
+            f"{requested}: {'; '.join(first_reasons)})"
+        )
+    return verdict
+
+
+def range_tolerance(lower: np.ndarray, upper: np.ndarray) -> float:
+    """The verification's tolerance on a joint range excursion between the check points
+    (rad or m): :data:`loadcap.verify.RANGE_TOLERANCE` of the narrowest finite range."""
+    span = np.asarray(upper, dtype=float) - np.asarray(lower, dtype=float)
+    finite = span[np.isfinite(span)]
+    return RANGE_TOLERANCE * (float(finite.min()) if finite.size else 1.0)
+
+
+def mesh_failures(check: Verification, tolerance_range: float, settings: SolverSettings) -> list:
+    """The failed checks of ``check`` that a finer grid can fix: ``"dense"`` (limits
+    exceeded between the nodes beyond ``dense_tolerance``) and ``"range"`` (a joint leaves
+    its range between the check points)."""
+    failed = []
+    if check.dense_use_max > 1 + settings.dense_tolerance:
+        failed.append("dense")
+    if check.range_violation > tolerance_range:
+        failed.append("range")
+    return failed
+
+
+def refinable(check: Verification, tolerance_range: float, settings: SolverSettings) -> bool:
+    """Refining the grid can make ``check`` pass: it failed, and only on mesh checks (each
+    failed check gives one reason, :func:`loadcap.verify.verify`)."""
+    failed = mesh_failures(check, tolerance_range, settings)
+    return bool(failed) and len(failed) == len(check.reasons)
+
+
+def refined_nodes(nodes: int, settings: SolverSettings) -> int | None:
+    """The next grid of a refinement: ``2 K - 1`` nodes (each interval halved), at most
+    ``max_nodes``; None when the grid is already at the cap."""
+    finer = min(2 * int(nodes) - 1, settings.max_nodes)
+    return finer if finer > nodes else None
+
+
+def refinement_stop_clause(runs: list[GridRun], settings: SolverSettings, spent: str) -> str:
+    """Why refinement stopped, for the ``unverified`` message."""
+    refined = sum(r.purpose == "refined" for r in runs)
+    grids = " -> ".join(str(r.nodes) for r in runs if r.purpose != "coarse")
+    if spent:
+        why = f"the {'iteration' if spent == 'max_iterations' else 'time'} limit is reached"
+    else:
+        why = (
+            f"the cap (max_refinements = {settings.max_refinements}, max_nodes = "
+            f"{settings.max_nodes}) is reached: raise it, or ask for more nodes"
+        )
+    return f"; the grid was refined {refined} time(s) ({grids} nodes) and {why}"

@@ -1,0 +1,242 @@
+"""Grid continuation and refinement until verified (:mod:`loadcap.continuation`).
+
+The answers are checked with the independent helpers of ``test_properties`` (Pinocchio
+models built here from the URDF, the limits recomputed from the actuators' numbers), the
+interpolation against the closed-form quintic.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import ROOT
+from test_properties import limit_use, loaded_model, rnea
+
+import loadcap
+from loadcap.continuation import grid_schedule, refinable, refined_nodes, transfer
+from loadcap.errors import InputError
+from loadcap.settings import SolverSettings
+from loadcap.trajectory import quintic
+from loadcap.verify import Verification
+
+SEED_TASK = ROOT / "robots" / "yang3dof.toml"
+
+
+@pytest.fixture(scope="module")
+def seed_task():
+    return loadcap.load_task(SEED_TASK)
+
+
+@pytest.fixture(scope="module")
+def seed_pair(seed_task):
+    """The seed task at 100 nodes with continuation (the default) and solved directly."""
+    return loadcap.solve(seed_task), loadcap.solve(seed_task, grid_continuation=False)
+
+
+# ------------------------------------------------------------------ the schedule
+
+
+@pytest.mark.parametrize(
+    ("nodes", "changes", "expected"),
+    [
+        (100, {}, [26, 100]),
+        (100, {"coarse_nodes": 13, "grid_ratio": 2.0}, [14, 26, 51, 100]),
+        (400, {}, [26, 101, 400]),
+        (40, {}, [25, 40]),
+        (30, {}, [30]),  # 25 nodes would keep more than two thirds of the intervals
+        (100, {"grid_continuation": False}, [100]),
+    ],
+)
+def test_grid_schedule(nodes, changes, expected):
+    settings = SolverSettings(**changes)
+    schedule = grid_schedule(nodes, settings)
+    assert schedule == expected
+    for coarse, fine in zip(schedule, schedule[1:], strict=False):
+        assert coarse >= settings.coarse_nodes
+        assert 3 * (coarse - 1) <= 2 * (fine - 1)
+
+
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [
+        ("coarse_nodes", 4),
+        ("coarse_nodes", 2.5),
+        ("grid_ratio", 1.5),
+        ("grid_ratio", float("nan")),
+        ("coarse_improvement_tolerance", 0.0),
+        ("max_refinements", -1),
+        ("max_nodes", 5000),
+        ("grid_continuation", "yes"),
+    ],
+)
+def test_bad_grid_settings_are_named(name, value):
+    with pytest.raises(InputError, match=name):
+        SolverSettings(**{name: value})
+
+
+def test_refined_nodes_halve_every_interval_up_to_the_cap():
+    s = SolverSettings(max_nodes=150)
+    assert refined_nodes(20, s) == 39
+    assert refined_nodes(100, s) == 150
+    assert refined_nodes(150, s) is None
+
+
+def _verification(dense: float, range_violation: float, reasons: list[str]) -> Verification:
+    return Verification(
+        correction_max=0.0,
+        correction_rl_max=None,
+        model_discrepancy=None,
+        node_use_max=1.0,
+        dense_use_max=dense,
+        dense_factor=10,
+        dense_worst={},
+        range_violation=range_violation,
+        simulation={},
+        passed=not reasons,
+        reasons=reasons,
+    )
+
+
+def test_only_mesh_failures_are_refined():
+    s = SolverSettings()  # dense tolerance 2 %
+    assert refinable(_verification(1.05, 0.0, ["dense"]), 1e-4, s)
+    assert refinable(_verification(1.0, 1e-3, ["range"]), 1e-4, s)
+    assert refinable(_verification(1.05, 1e-3, ["dense", "range"]), 1e-4, s)
+    assert not refinable(_verification(1.01, 0.0, []), 1e-4, s)  # passed
+    # a correction-torque failure as well: a finer grid cannot fix it
+    assert not refinable(_verification(1.05, 0.0, ["dense", "correction"]), 1e-4, s)
+    assert not refinable(_verification(1.0, 0.0, ["correction"]), 1e-4, s)
+
+
+# ------------------------------------------------------------------ interpolation
+
+
+def _closed_form_quintic(start, goal, t, duration):
+    s = (t / duration)[:, None]
+    return start + (goal - start) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+
+
+@pytest.mark.parametrize("scheme", ["trapezoid", "euler"])
+@pytest.mark.parametrize(("coarse", "fine"), [(26, 100), (20, 39), (51, 26)])
+def test_transfer_keeps_the_scheme_and_the_ends(scheme, coarse, fine):
+    start, goal, duration = np.array([0.0, 0.5, 0.5]), np.array([0.3, -0.2, 0.0]), 0.65
+    source = quintic(start, goal, duration, coarse, scheme)
+    moved = transfer(source, fine)
+    assert moved.nodes == fine and moved.scheme == scheme
+    np.testing.assert_allclose(moved.t, np.linspace(0.0, duration, fine), atol=1e-15)
+    assert moved.residual() <= 1e-12
+    np.testing.assert_allclose(moved.q[0], start, atol=1e-15)
+    np.testing.assert_allclose(moved.v[0], 0.0, atol=1e-15)
+    np.testing.assert_allclose(moved.q[-1], goal, atol=1e-12)
+    np.testing.assert_allclose(moved.v[-1], 0.0, atol=1e-12)
+    # close to the motion it came from: within the coarser grid's discretisation error
+    h = duration / (min(coarse, fine) - 1)
+    order = 2 if scheme == "trapezoid" else 1
+    error = np.abs(moved.q - _closed_form_quintic(start, goal, moved.t, duration)).max()
+    assert error <= 5 * h**order * np.abs(goal - start).max(), error  # measured: <= 2.9
+
+
+# ------------------------------------------------------------------ continuation
+
+
+def test_continuation_gives_the_direct_payload_on_the_seed_task(seed_pair):
+    continued, direct = seed_pair
+    assert continued.status == direct.status == "converged", (continued.message, direct.message)
+    # both are the 100-node optimum up to the stopping rule (0.01 % of the payload per unit
+    # trust region; measured: the two differ by 0.03 %)
+    assert continued.payload_kg == pytest.approx(direct.payload_kg, rel=2e-3)
+    assert continued.t.size == direct.t.size == 100
+
+
+def test_the_grids_are_reported(seed_pair):
+    continued, direct = seed_pair
+    assert [(g["nodes"], g["purpose"]) for g in continued.grids] == [
+        (26, "coarse"),
+        (100, "requested"),
+    ]
+    assert [(g["nodes"], g["purpose"]) for g in direct.grids] == [(100, "requested")]
+    for result in seed_pair:
+        assert sum(g["subproblems"] for g in result.grids) == result.iterations
+        assert result.grids[-1]["payload_kg"] == pytest.approx(result.payload_kg, rel=1e-12)
+        assert result.grids[-1]["verified"] is True
+        assert result.grids[-1]["dense_use_max"] == result.verification["dense_use_max"]
+        assert all(g["status"] == "converged" and g["time_s"] > 0 for g in result.grids)
+        per_grid = [sum(h["nodes"] == g["nodes"] for h in result.history) for g in result.grids]
+        assert per_grid == [g["subproblems"] for g in result.grids]
+    # the coarse grid's answer is a start, not the answer: it carries less at 26 nodes
+    assert continued.grids[0]["payload_kg"] < continued.payload_kg
+    text = continued.summary()
+    assert "grids:           26 nodes (coarse:" in text and "-> 100 nodes (requested:" in text
+    again = loadcap.PayloadResult.from_json(continued.to_json())
+    assert again.grids == continued.grids
+
+
+def test_the_iteration_limit_is_shared_by_the_grids(seed_task):
+    result = loadcap.solve(seed_task, max_iterations=4, second_order=False)
+    assert result.status == "max_iterations", result.message
+    assert result.iterations == 4 == sum(g["subproblems"] for g in result.grids)
+    # spent on the coarse grid: its answer, on its grid, is the answer (and its "before")
+    assert [g["nodes"] for g in result.grids] == [26] and result.t.size == 26
+    assert result.payload_kg >= result.payload_before_kg > 0
+
+
+# ------------------------------------------------------------------ refinement
+
+
+def _euler_dense_use(task, result, factor: int = 10) -> float:
+    """Largest limit use between the nodes of an explicit-Euler answer (q and v linear,
+    a held), recomputed with a Pinocchio model built here."""
+    model = loaded_model(
+        task.robot.urdf_path,
+        task.robot.payload_frame,
+        result.payload_kg,
+        task.payload.com_offset,
+        task.payload.unit_inertia,
+    )
+    t, q, v, a = result.t, result.q, result.v, result.a
+    s = (np.arange(factor) / factor)[None, :, None]
+    h = t[1] - t[0]
+    qd = (q[:-1, None] + s * h * v[:-1, None]).reshape(-1, q.shape[1])
+    vd = (v[:-1, None] + s * h * a[:-1, None]).reshape(-1, q.shape[1])
+    ad = np.repeat(a[:-1], factor, axis=0)
+    use = limit_use(task.actuators.to_dict(), rnea(model, qd, vd, ad), vd)
+    return float(use.max())
+
+
+def test_refinement_makes_a_failing_grid_pass(seed_task):
+    # explicit Euler is first order: at 20 nodes its answer exceeds the limits between the
+    # nodes by ~10 %, at 39 nodes by ~5 %
+    settings = {"scheme": "euler", "nodes": 20, "dense_tolerance": 0.07}
+    unrefined = loadcap.solve(seed_task, max_refinements=0, **settings)
+    assert unrefined.status == "unverified", unrefined.message
+    assert _euler_dense_use(seed_task, unrefined) > 1.07
+    assert "max_refinements = 0" in unrefined.message
+
+    result = loadcap.solve(seed_task, **settings)
+    assert result.status == "converged", result.message
+    assert [(g["nodes"], g["purpose"], g["verified"]) for g in result.grids] == [
+        (20, "requested", False),
+        (39, "refined", True),
+    ]
+    assert result.grids[0]["dense_use_max"] > 1.07
+    assert result.t.size == 39
+    assert _euler_dense_use(seed_task, result) <= 1.07
+    assert "refined to 39 nodes (on the requested 20" in result.message
+    assert result.iterations == sum(g["subproblems"] for g in result.grids)
+
+
+@pytest.mark.parametrize(
+    ("caps", "grids", "words"),
+    [
+        ({"max_refinements": 1}, [20, 39], "max_refinements = 1"),
+        ({"max_nodes": 30}, [20, 30], "max_nodes = 30"),
+    ],
+)
+def test_refinement_stops_at_its_cap_as_unverified(seed_task, caps, grids, words):
+    result = loadcap.solve(seed_task, scheme="euler", nodes=20, **caps)
+    assert result.status == "unverified", result.message
+    assert [g["nodes"] for g in result.grids] == grids
+    assert [g["verified"] for g in result.grids] == [False, False]
+    assert words in result.message and "is reached" in result.message
+    assert _euler_dense_use(seed_task, result) > 1.02  # the answer really fails the check
+    assert result.t.size == grids[-1]
