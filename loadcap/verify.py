@@ -214,7 +214,7 @@ def shooting_defects(
     K, n, h = trajectory.nodes, trajectory.n, trajectory.step
     tau = np.asarray(tau, dtype=float).reshape(K, n)
     tau0 = tau[:-1]
-    slope = np.diff(tau, axis=0) / h if trajectory.scheme == "trapezoid" else np.zeros_like(tau0)
+    slope = trajectory.scheme_object.torque_slope(tau, h)  # linear (trapezoid) or held (euler)
     substeps = max(int(substeps), 1)
     dt = h / substeps
     q, v = trajectory.q[:-1].copy(), trajectory.v[:-1].copy()
