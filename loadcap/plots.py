@@ -117,7 +117,18 @@ class _Motion:
     payload_kg: float
 
 
-def _motion(data: dict, tau, scheme: str, payload_kg: float) -> _Motion | None:
+def _scheme_named(name: str):
+    """The :class:`~loadcap.schemes.Scheme` a result names; the trapezoid when it names none
+    this version knows (an older or hand-made file)."""
+    from .schemes import TRAPEZOID, get_scheme
+
+    try:
+        return get_scheme(name)
+    except InputError:
+        return TRAPEZOID
+
+
+def _motion(data: dict, tau, scheme, payload_kg: float) -> _Motion | None:
     from .trajectory import Trajectory
 
     try:
@@ -132,9 +143,7 @@ def _motion(data: dict, tau, scheme: str, payload_kg: float) -> _Motion | None:
     tau = None if tau is None else np.asarray(tau, dtype=float)
     if tau is not None and tau.shape != q.shape:
         tau = None
-    if scheme not in ("trapezoid", "euler"):
-        scheme = "trapezoid"
-    dense = Trajectory(t, q, v, a, scheme).dense(_DENSE)
+    dense = Trajectory(t, q, v, a, scheme.name).dense(_DENSE)
     return _Motion(t, q, v, tau, dense.t, dense.q, dense.v, payload_kg)
 
 
@@ -147,7 +156,7 @@ class _Context:
     actuators: object  # ActuatorModel or None
     robot: object  # Robot or None
     robot_problem: str
-    scheme: str
+    scheme: object  # Scheme
     final: _Motion
     initial: _Motion | None
 
@@ -228,7 +237,7 @@ def _context(result, robot) -> _Context:
             f"the result's task has no usable actuator model ({exc}): no limits drawn",
             stacklevel=3,
         )
-    scheme = (task.get("solver") or {}).get("scheme") or initial.get("scheme", "")
+    scheme = _scheme_named((task.get("solver") or {}).get("scheme") or initial.get("scheme", ""))
     final = _motion(
         {"t": result.t, "q": result.q, "v": result.v, "a": result.a},
         result.tau_check,
@@ -301,7 +310,7 @@ def _fig_torques(ctx: _Context, Figure):
     tau = np.asarray(r.tau, dtype=float)
     tau_ok = tau.shape == fin.q.shape
     env = ctx.envelope(fin)
-    step = "steps-post" if ctx.scheme == "euler" else "default"
+    step = "steps-post" if ctx.scheme.holds_torque else "default"
     for i, ax in enumerate(axes):
         if env is not None:
             _draw_envelope(ax, fin.dense_t, env[0][:, i], env[1][:, i], "allowed by the actuator")
@@ -885,7 +894,7 @@ def _fig_torque_iterations(ctx: _Context, Figure, j: int):
         ax.axhline(-stall, color="tab:green", ls=":", lw=1.0)
     chosen = _spread(len(iterates))
     cmap = colormaps["viridis"]
-    step = "steps-post" if ctx.scheme == "euler" else "default"
+    step = "steps-post" if ctx.scheme.holds_torque else "default"
     for rank, k in enumerate(chosen):
         d = iterates[k]
         tau = np.atleast_2d(np.asarray(d["tau"], dtype=float))
