@@ -279,7 +279,7 @@ class PayloadILP:
         a = trajectory.a + da
         if self.soft:
             q, v = integrate(a, b.start, b.start_velocity, trajectory.step, trajectory.scheme)
-            if trajectory.scheme == "euler":
+            if trajectory.scheme_object.pins_last_acceleration:
                 a[-1] = 0.0
             return Trajectory(trajectory.t.copy(), q, v, a, trajectory.scheme)
         return project_to_goal(
