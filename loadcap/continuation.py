@@ -185,15 +185,7 @@ def transfer(trajectory: Trajectory, nodes: int) -> Trajectory:
         ``nodes`` nodes, same duration, scheme, start and end state.
     """
     t_new = np.linspace(trajectory.t[0], trajectory.t[-1], int(nodes))
-    if trajectory.scheme == "trapezoid":
-        a = np.stack(
-            [np.interp(t_new, trajectory.t, trajectory.a[:, i]) for i in range(trajectory.n)],
-            axis=1,
-        )
-    else:
-        h = trajectory.step
-        k = np.clip(np.floor((t_new - trajectory.t[0]) / h + 1e-9).astype(int), 0, None)
-        a = trajectory.a[np.minimum(k, trajectory.nodes - 2)]
+    a = trajectory.scheme_object.acceleration_at(trajectory.t, trajectory.a, t_new)
     return project_to_goal(
         a,
         trajectory.q[0],

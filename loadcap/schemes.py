@@ -15,6 +15,8 @@ figures) ask it instead of branching on its name:
 - :meth:`Scheme.control_points`: the middle Bernstein control points of ``q`` and ``v``
   on each interval, when they are quadratic there (the curve lies in the convex hull of
   the nodes and these points);
+- :meth:`Scheme.acceleration_at`: the acceleration at any times (grid transfer,
+  :func:`loadcap.continuation.transfer`);
 - :meth:`Scheme.torque_slope`: how the node torques are interpolated when the verification
   integrates each interval under them (:func:`loadcap.verify.shooting_defects`);
   :attr:`Scheme.holds_torque` says they are held (piecewise constant).
@@ -129,6 +131,12 @@ class Scheme(abc.ABC):
             return None
         return q[:-1] + w * v[:-1], v[:-1] + w * a[:-1]
 
+    @abc.abstractmethod
+    def acceleration_at(self, t: np.ndarray, a: np.ndarray, times: np.ndarray) -> np.ndarray:
+        """The accelerations ``(M, n)`` the scheme implies at ``times`` ``(M,)`` (s, within
+        ``[t_0, t_{K-1}]``) from the node values ``a`` ``(K, n)`` at the uniform nodes ``t``
+        ``(K,)``."""
+
     # ------------------------------------------------------------------ verification
     @abc.abstractmethod
     def torque_slope(self, tau: np.ndarray, h: float) -> np.ndarray:
@@ -175,6 +183,9 @@ class Trapezoid(Scheme):
         # x_{k+1}
         return 0.5 * h
 
+    def acceleration_at(self, t, a, times):
+        return np.stack([np.interp(times, t, a[:, i]) for i in range(a.shape[1])], axis=1)
+
     def torque_slope(self, tau, h):
         return np.diff(tau, axis=0) / h
 
@@ -210,6 +221,12 @@ class Euler(Scheme):
             "v": [("v", 0, 1.0), ("a", 0, h / 2)],
             "a": [("a", 0, 1.0)],
         }
+
+    def acceleration_at(self, t, a, times):
+        # a_k on [t_k, t_{k+1}); the last interval's value at t_{K-1} (a_{K-1} is pinned)
+        h = (t[-1] - t[0]) / (t.size - 1)
+        k = np.clip(np.floor((times - t[0]) / h + 1e-9).astype(int), 0, None)
+        return a[np.minimum(k, t.size - 2)]
 
     def torque_slope(self, tau, h):
         return np.zeros_like(tau[:-1])

@@ -79,7 +79,7 @@ def test_interpolation_meets_both_nodes(scheme):
         q, v, a = scheme.interpolate(traj.q, traj.v, traj.a, H, np.array([s]))
         np.testing.assert_allclose(q[:, 0], traj.q[nodes], atol=1e-12)
         np.testing.assert_allclose(v[:, 0], traj.v[nodes], atol=1e-12)
-        if s == 0.0 or not scheme.holds_torque:  # euler holds a_k up to (not at) t_{k+1}
+        if s == 0.0 or scheme is not EULER:  # euler holds a_k up to (not at) t_{k+1}
             np.testing.assert_allclose(a[:, 0], traj.a[nodes], atol=1e-12)
 
 
@@ -137,6 +137,19 @@ def test_euler_has_no_control_points_its_nodes_bound_the_curve():
         lo = np.minimum(x[:-1], x[1:])[:, None, :]
         hi = np.maximum(x[:-1], x[1:])[:, None, :]
         assert np.all(curve >= lo - 1e-12) and np.all(curve <= hi + 1e-12)
+
+
+@pytest.mark.parametrize("scheme", SCHEME_OBJECTS, ids=lambda s: s.name)
+def test_acceleration_at_any_time_is_the_interpolation(scheme):
+    traj = random_motion(scheme)
+    s = np.array([0.0, 0.3 * H, H / 2, 0.9 * H])
+    _, _, a = scheme.interpolate(traj.q, traj.v, traj.a, H, s)
+    times = (traj.t[:-1, None] + s[None, :]).reshape(-1)
+    at = scheme.acceleration_at(traj.t, traj.a, times)
+    np.testing.assert_allclose(at, a.reshape(-1, N), rtol=0, atol=1e-12)
+    last = scheme.acceleration_at(traj.t, traj.a, traj.t[-1:])
+    expected = traj.a[-2] if scheme is EULER else traj.a[-1]  # euler: the held a_{K-2}
+    np.testing.assert_allclose(last[0], expected, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("scheme", SCHEME_OBJECTS, ids=lambda s: s.name)
