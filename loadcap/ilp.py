@@ -169,6 +169,77 @@ class ILPOutcome:
     accepted: list[tuple[int, Iterate]] = field(default_factory=list)
 
 
+@dataclass
+class TrustRegionState:
+    """The trust radius and its update rule (see the module docstring).
+
+    Attributes
+    ----------
+    radius : float
+        Current radius, dimensionless (times each variable's scale).
+    failed_radius : float
+        The last radius whose step was refused: growth does not jump straight back to it.
+    """
+
+    radius: float
+    failed_radius: float = math.inf
+
+    def update(self, accepted: bool, ratio: float, scaled: float, s: SolverSettings) -> None:
+        """After a step of scaled size ``scaled`` with ``ratio`` = actual / predicted."""
+        if accepted:
+            if ratio > s.grow_ratio and scaled >= 0.9 * self.radius:
+                # grow, but not straight back to a radius that just failed
+                ceiling = max(self.radius, 0.8 * self.failed_radius)
+                self.radius = min(2.0 * self.radius, s.max_trust_radius, ceiling)
+                self.failed_radius *= 1.5
+            elif ratio < s.shrink_ratio:
+                self.radius = max(0.5 * scaled, 0.25 * self.radius)
+        else:
+            self.failed_radius = min(scaled, self.radius)
+            shrunk = max(0.5 * self.failed_radius, 0.1 * self.radius)
+            self.radius = shrunk if scaled > 0 else 0.5 * self.radius
+
+
+@dataclass
+class _Loop:
+    """The driver's state between subproblems."""
+
+    current: Iterate
+    best: Iterate
+    initial: Iterate
+    phase: str
+    restore_merit: float
+    trust: TrustRegionState
+    damping_factor: float
+    sigma: float
+    history: list[IterationRecord] = field(default_factory=list)
+    accepted: list[tuple[int, Iterate]] = field(default_factory=list)
+    lp_failures: int = 0
+    last_lp_status: str = ""
+    next_second_order: int = 1
+    second_order_wait: int = 1
+
+
+@dataclass
+class _Step:
+    """One LP's step, judged: its trial iterate and the ratio test's numbers."""
+
+    iteration: int
+    lp: LPOutcome
+    lin: Linearisation
+    previous: Trajectory
+    previous_kg: float
+    candidate: Iterate
+    predicted: float
+    actual: float
+    ratio: float
+    accepted: bool
+    scaled: float
+    violation: float
+    stationary: bool
+    new_restore: float
+
+
 def _violation(use_at_zero: np.ndarray) -> float:
     """Mean over nodes and joints of the excess limit use (restoration merit)."""
     per = np.maximum(use_at_zero.max(axis=1) - 1.0, 0.0)  # (K, n)
@@ -294,263 +365,314 @@ class PayloadILP:
 
     # ------------------------------------------------------------------ loop
     def run(self, initial: Trajectory, stop_when_feasible: bool = False) -> ILPOutcome:
-        """Iterate from ``initial``.
+        """Iterate from ``initial``: the trust-region driver.
 
-        With ``stop_when_feasible`` the loop ends (status ``converged``) at the first
-        iterate that carries zero payload: a cheap feasibility test of the motion.
+        Each iteration is one subproblem (an LP of the restoration or the payload phase,
+        then, if enabled, second-order steps), judged by the ratio test; the loop ends with
+        one stop reason (:meth:`_stop_reason`).  With ``stop_when_feasible`` it ends
+        (status ``converged``) at the first iterate that carries zero payload: a cheap
+        feasibility test of the motion.
         """
         s = self.settings
-        b = self.boundary
-        K, n = initial.nodes, initial.n
-        T = initial.duration
-        span = float(np.max(np.abs(b.goal - b.start))) if n else 0.0
-        q_scale = span if span > 1e-6 else 1.0
-        robot_mass = sum(
-            float(self.dynamics.robot.model.inertias[j].mass)
-            for j in range(1, self.dynamics.robot.model.njoints)
-        )
-        m_scale = max(1.0, 0.1 * robot_mass)
-        self.scales = (q_scale, q_scale / T, q_scale / T**2, m_scale)
-        self.penalty = 1e3 * m_scale
-        radius = s.initial_trust_radius
-        failed_radius = math.inf
-        damping_factor = s.step_damping
-        sigma = s.proximal_weight
+        self.scales = self._scales(initial)
+        self.penalty = 1e3 * self.scales[3]
         start_clock = time.perf_counter()
-
-        current = self.evaluate(initial)
-        initial_it = current
-        best = current
-        #: the best feasible iterate so far, readable if the loop is broken off by an error
-        self.best = current
-        history: list[IterationRecord] = []
-        phase = "payload" if current.carried.feasible else "restore"
-        restore_merit = self.restoration_merit(initial) if phase == "restore" else 0.0
-        status, message = "max_iterations", ""
-        lp_failures = 0
-        lp_tau: np.ndarray | None = None
-        accepted_list: list[tuple[int, Iterate]] = [(0, current)]
-        next_second_order, second_order_wait = 1, 1
-
+        loop = self._start(initial)
+        status, message = Status.MAX_ITERATIONS.value, ""
         try:
             for iteration in range(1, s.max_iterations + 1):
-                if stop_when_feasible and phase == "payload":
+                if stop_when_feasible and loop.phase == "payload":
                     status = "converged"
                     break
                 if time.perf_counter() - start_clock > s.time_limit_s:
                     status = "time_limit"
                     break
-                traj = current.trajectory
-                m0 = current.carried.payload_kg if phase == "payload" else 0.0
-                t0 = time.perf_counter()
-                points = self.points_of(traj)
-                lin = self.dynamics.linearise(*points.states(traj), m0)
-                t1 = time.perf_counter()
-                damping = damping_factor * max(1.0, m0) / (K * n) if phase == "payload" else 0.0
-                layout = Layout(
-                    K,
-                    n,
-                    soft=self.soft,
-                    restoration=phase == "restore",
-                    damped=damping > 0,
-                    checks=points.count,
-                    torques=s.torque_columns,
-                )
-                trust = TrustRegion(radius, q_scale, q_scale / T, q_scale / T**2, m_scale)
-                problem = build_lp(
-                    layout,
-                    traj,
-                    m0,
-                    lin,
-                    self.actuators,
-                    b,
-                    trust,
-                    weights=self.weights if self.soft else None,
-                    fixed_payload=phase == "restore",
-                    step_penalty=damping,
-                    points=points,
-                    proximal=sigma * max(1.0, m0) if phase == "payload" else 0.0,
-                    holding=self.holding if phase == "payload" else None,
-                )
-                t2 = time.perf_counter()
-                lp = solve_lp(problem, s.lp_solver)
-                self.timing["linearisation"] += t1 - t0
-                self.timing["assembly"] += t2 - t1
-                self.timing["lp"] += lp.solve_time_s
-                if not lp.found:
-                    lp_failures += 1
-                    record = IterationRecord(
-                        iteration,
-                        phase,
-                        best.payload_kg,
-                        math.nan,
-                        math.nan,
-                        math.nan,
-                        False,
-                        radius,
-                        math.nan,
-                        math.nan,
-                        lp.status,
-                        lp.solve_time_s,
-                    )
-                    history.append(record)
-                    if self.callback:
-                        self.callback(record)
-                    if lp_failures >= 2:
-                        status, message = "lp_failure", lp.status
+                step = self._lp_step(loop, iteration)
+                if step is None:  # the back-end failed
+                    if loop.lp_failures >= 2:
+                        status, message = "lp_failure", loop.last_lp_status
                         break
-                    radius *= 0.25
                     continue
-                lp_failures = 0
-                d = lp.x
-                dm, dq, dv, da = layout.unpack_step(d)
-                scaled = max(
-                    float(np.max(np.abs(dq) / q_scale)),
-                    float(np.max(np.abs(dv) / (q_scale / T))),
-                    float(np.max(np.abs(da) / (q_scale / T**2))),
-                )
-                trial_traj = self.trial(traj, da)
-                lp_tau = linearised_torque(lin, dq, dv, da, dm, K)
-                if phase == "payload":
-                    merit0 = self.merit(current)
-                    # the model's gain in the merit (the damping price is not a gain)
-                    predicted = dm
-                    if self.soft:
-                        e1 = d[layout.slices()["e"]]
-                        e0 = current.terminal_error
-                        predicted -= self.terminal_cost(e1) - self.terminal_cost(e0)
-                    candidate = self.evaluate(trial_traj, lp_tau, m0 + dm)
-                    actual = self.merit(candidate) - merit0
-                    violation = candidate.carried.violation
-                else:
-                    predicted = -restore_merit - lp.objective
-                    new_restore = self.restoration_merit(trial_traj)
-                    actual = new_restore - restore_merit
-                    candidate = self.evaluate(trial_traj, lp_tau, 0.0)
-                    violation = -new_restore
-                ratio = actual / predicted if predicted > 0 else (1.0 if actual >= 0 else -math.inf)
-                accepted = ratio >= s.accept_ratio and np.isfinite(actual)
-                # criticality: the LP model's gain over a unit trust region is at most
-                # predicted / min(radius, 1) (the gain is concave in the radius)
-                criticality = predicted / min(radius, 1.0)
-                # restoring: stationary when the LP can shave off less than 0.1 % of the
-                # violation over a unit trust region
-                tolerance = (
-                    s.improvement_tolerance * max(1.0, m0)
-                    if phase == "payload"
-                    else max(1e-3 * -restore_merit, 1e-12)
-                )
-                stationary = criticality <= tolerance
-
-                if sigma > 0:
-                    if not accepted or ratio < s.shrink_ratio:
-                        sigma *= 4.0
-                    elif ratio > s.grow_ratio:
-                        sigma = max(0.25 * sigma, 1e-6 * s.proximal_weight)
-                if accepted:
-                    current = candidate
-                    accepted_list.append((iteration, candidate))
-                    if phase == "restore":
-                        restore_merit = new_restore
-                        if candidate.carried.feasible:
-                            phase = "payload"
-                    if ratio > s.grow_ratio and scaled >= 0.9 * radius:
-                        # grow, but not straight back to a radius that just failed
-                        radius = min(
-                            2.0 * radius, s.max_trust_radius, max(radius, 0.8 * failed_radius)
-                        )
-                        failed_radius *= 1.5
-                    elif ratio < s.shrink_ratio:
-                        radius = max(0.5 * scaled, 0.25 * radius)
-                else:
-                    failed_radius = min(scaled, radius)
-                    radius = max(0.5 * failed_radius, 0.1 * radius) if scaled > 0 else 0.5 * radius
-                if current.carried.feasible and (
-                    not best.carried.feasible or self.merit(current) >= self.merit(best)
-                ):
-                    best = current
-                    self.best = best
-                record = IterationRecord(
-                    iteration,
-                    phase if accepted else ("payload" if phase == "payload" else "restore"),
-                    current.payload_kg,
-                    predicted,
-                    actual,
-                    ratio,
-                    bool(accepted),
-                    radius,
-                    scaled,
-                    violation,
-                    lp.status,
-                    lp.solve_time_s,
-                )
-                history.append(record)
-                if self.callback:
-                    self.callback(record)
-                if (
-                    s.second_order
-                    and accepted
-                    and phase == "payload"
-                    and not self.soft
-                    and not stationary
-                    and iteration >= next_second_order
-                ):
-                    current, taken = self.second_order(
-                        traj, m0, lin, lp, current, history, radius
-                    )
-                    if taken:
-                        accepted_list.append((len(history), current))
-                        if self.merit(current) >= self.merit(best):
-                            best = current
-                            self.best = best
-                        radius = max(radius, s.initial_trust_radius)
-                        second_order_wait = 1
-                    else:
-                        second_order_wait *= 2
-                    next_second_order = iteration + second_order_wait
-                if phase == "restore" and stationary:
-                    status = "infeasible"
+                self._decide(loop, step)
+                if self._wants_second_order(loop, step, iteration):
+                    self._second_order_phase(loop, step, iteration)
+                reason = self._stop_reason(loop, step)
+                if reason is not None:
+                    status, message = reason
                     break
-                if phase == "payload" and sigma > 0 and stationary:
-                    # the proximal QP's gain understates the LP's: confirm with pure LPs
-                    sigma = 0.0
-                    continue
-                if phase == "payload" and damping_factor > 0 and stationary:
-                    # the damped LP stalls before the undamped one: relax the damping, and
-                    # declare convergence only on the undamped LP
-                    damping_factor *= 0.1
-                    if damping_factor < 1e-3 * s.step_damping:
-                        damping_factor = 0.0
-                    continue
-                if phase == "payload" and (stationary or (accepted and scaled <= s.step_tolerance)):
-                    if current.carried.feasible:
-                        status = "converged"
-                        break
-                if radius < s.min_trust_radius:
-                    status = "stalled"
-                    break
-            else:
-                status = "max_iterations"
         except KeyboardInterrupt:
             status = "interrupted"
+        return self._finish(loop, status, message, stop_when_feasible, start_clock)
 
+    def _scales(self, initial: Trajectory) -> tuple[float, float, float, float]:
+        """Trust scales ``(S_q, S_v, S_a, S_m)`` (see the module docstring)."""
+        b = self.boundary
+        T = initial.duration
+        span = float(np.max(np.abs(b.goal - b.start))) if initial.n else 0.0
+        q_scale = span if span > 1e-6 else 1.0
+        model = self.dynamics.robot.model
+        robot_mass = sum(float(model.inertias[j].mass) for j in range(1, model.njoints))
+        return q_scale, q_scale / T, q_scale / T**2, max(1.0, 0.1 * robot_mass)
+
+    def _start(self, initial: Trajectory) -> _Loop:
+        s = self.settings
+        current = self.evaluate(initial)
+        #: the best feasible iterate so far, readable if the loop is broken off by an error
+        self.best = current
+        phase = "payload" if current.carried.feasible else "restore"
+        return _Loop(
+            current=current,
+            best=current,
+            initial=current,
+            phase=phase,
+            restore_merit=self.restoration_merit(initial) if phase == "restore" else 0.0,
+            trust=TrustRegionState(s.initial_trust_radius),
+            damping_factor=s.step_damping,
+            sigma=s.proximal_weight,
+            accepted=[(0, current)],
+        )
+
+    def _lp_step(self, loop: _Loop, iteration: int) -> _Step | None:
+        """Build and solve the LP about the current iterate and judge its trial; None (and
+        a record) when the back-end fails."""
+        s = self.settings
+        traj = loop.current.trajectory
+        payload_phase = loop.phase == "payload"
+        m0 = loop.current.carried.payload_kg if payload_phase else 0.0
+        K, n = traj.nodes, traj.n
+        t0 = time.perf_counter()
+        points = self.points_of(traj)
+        lin = self.dynamics.linearise(*points.states(traj), m0)
+        t1 = time.perf_counter()
+        damping = loop.damping_factor * max(1.0, m0) / (K * n) if payload_phase else 0.0
+        layout = Layout(
+            K,
+            n,
+            soft=self.soft,
+            restoration=not payload_phase,
+            damped=damping > 0,
+            checks=points.count,
+            torques=s.torque_columns,
+        )
+        q_scale, v_scale, a_scale, m_scale = self.scales
+        problem = build_lp(
+            layout,
+            traj,
+            m0,
+            lin,
+            self.actuators,
+            self.boundary,
+            TrustRegion(loop.trust.radius, q_scale, v_scale, a_scale, m_scale),
+            weights=self.weights if self.soft else None,
+            fixed_payload=not payload_phase,
+            step_penalty=damping,
+            points=points,
+            proximal=loop.sigma * max(1.0, m0) if payload_phase else 0.0,
+            holding=self.holding if payload_phase else None,
+        )
+        t2 = time.perf_counter()
+        lp = solve_lp(problem, s.lp_solver)
+        self.timing["linearisation"] += t1 - t0
+        self.timing["assembly"] += t2 - t1
+        self.timing["lp"] += lp.solve_time_s
+        if not lp.found:
+            loop.lp_failures += 1
+            loop.last_lp_status = lp.status
+            self._record(
+                loop,
+                IterationRecord(
+                    iteration, loop.phase, loop.best.payload_kg, math.nan, math.nan, math.nan,
+                    False, loop.trust.radius, math.nan, math.nan, lp.status, lp.solve_time_s,
+                ),
+            )
+            loop.trust.radius *= 0.25
+            return None
+        loop.lp_failures = 0
+        return self._judge(loop, iteration, traj, m0, lin, layout, lp)
+
+    def _judge(self, loop: _Loop, iteration, traj, m0, lin, layout, lp: LPOutcome) -> _Step:
+        """The trial of an LP's step, its actual gain against the LP's prediction."""
+        s = self.settings
+        dm, dq, dv, da = layout.unpack_step(lp.x)
+        q_scale, v_scale, a_scale, _ = self.scales
+        scaled = max(
+            float(np.max(np.abs(dq) / q_scale)),
+            float(np.max(np.abs(dv) / v_scale)),
+            float(np.max(np.abs(da) / a_scale)),
+        )
+        trial = self.trial(traj, da)
+        lp_tau = linearised_torque(lin, dq, dv, da, dm, traj.nodes)
+        new_restore = math.nan
+        if loop.phase == "payload":
+            predicted = dm  # the model's gain in the merit (the damping price is not a gain)
+            if self.soft:
+                e1 = lp.x[layout.slices()["e"]]
+                predicted -= self.terminal_cost(e1) - self.terminal_cost(
+                    loop.current.terminal_error
+                )
+            candidate = self.evaluate(trial, lp_tau, m0 + dm)
+            actual = self.merit(candidate) - self.merit(loop.current)
+            violation = candidate.carried.violation
+            tolerance = s.improvement_tolerance * max(1.0, m0)
+        else:
+            predicted = -loop.restore_merit - lp.objective
+            new_restore = self.restoration_merit(trial)
+            actual = new_restore - loop.restore_merit
+            candidate = self.evaluate(trial, lp_tau, 0.0)
+            violation = -new_restore
+            # stationary when the LP can shave off < 0.1 % of the violation (unit radius)
+            tolerance = max(1e-3 * -loop.restore_merit, 1e-12)
+        ratio = actual / predicted if predicted > 0 else (1.0 if actual >= 0 else -math.inf)
+        # criticality: the LP model's gain over a unit trust region is at most
+        # predicted / min(radius, 1) (the gain is concave in the radius)
+        criticality = predicted / min(loop.trust.radius, 1.0)
+        return _Step(
+            iteration=iteration,
+            lp=lp,
+            lin=lin,
+            previous=traj,
+            previous_kg=m0,
+            candidate=candidate,
+            predicted=predicted,
+            actual=actual,
+            ratio=ratio,
+            accepted=bool(ratio >= s.accept_ratio and np.isfinite(actual)),
+            scaled=scaled,
+            violation=violation,
+            stationary=criticality <= tolerance,
+            new_restore=new_restore,
+        )
+
+    def _decide(self, loop: _Loop, step: _Step) -> None:
+        """Take or refuse the step; update the trust region, the proximal weight, the best
+        iterate, and record the subproblem."""
+        s = self.settings
+        phase = loop.phase
+        if loop.sigma > 0:
+            if not step.accepted or step.ratio < s.shrink_ratio:
+                loop.sigma *= 4.0
+            elif step.ratio > s.grow_ratio:
+                loop.sigma = max(0.25 * loop.sigma, 1e-6 * s.proximal_weight)
+        if step.accepted:
+            loop.current = step.candidate
+            loop.accepted.append((step.iteration, step.candidate))
+            if phase == "restore":
+                loop.restore_merit = step.new_restore
+                if step.candidate.carried.feasible:
+                    loop.phase = "payload"
+        loop.trust.update(step.accepted, step.ratio, step.scaled, s)
+        self._keep_best(loop)
+        self._record(
+            loop,
+            IterationRecord(
+                step.iteration, phase, loop.current.payload_kg, step.predicted, step.actual,
+                step.ratio, step.accepted, loop.trust.radius, step.scaled, step.violation,
+                step.lp.status, step.lp.solve_time_s,
+            ),
+        )
+
+    def _keep_best(self, loop: _Loop) -> None:
+        current, best = loop.current, loop.best
+        if current.carried.feasible and (
+            not best.carried.feasible or self.merit(current) >= self.merit(best)
+        ):
+            loop.best = current
+            self.best = current
+
+    def _record(self, loop: _Loop, record: IterationRecord) -> None:
+        loop.history.append(record)
+        if self.callback:
+            self.callback(record)
+
+    def _wants_second_order(self, loop: _Loop, step: _Step, iteration: int) -> bool:
+        return bool(
+            self.settings.second_order
+            and step.accepted
+            and loop.phase == "payload"
+            and not self.soft
+            and not step.stationary
+            and iteration >= loop.next_second_order
+        )
+
+    def _second_order_phase(self, loop: _Loop, step: _Step, iteration: int) -> None:
+        """Second-order steps after an accepted LP (:meth:`second_order`); backs off (waits
+        twice as many LPs) each time none is accepted."""
+        loop.current, taken = self.second_order(
+            step.previous, step.previous_kg, step.lin, step.lp, loop.current, loop.history,
+            loop.trust.radius,
+        )
+        if taken:
+            loop.accepted.append((len(loop.history), loop.current))
+            self._keep_best(loop)
+            loop.trust.radius = max(loop.trust.radius, self.settings.initial_trust_radius)
+            loop.second_order_wait = 1
+        else:
+            loop.second_order_wait *= 2
+        loop.next_second_order = iteration + loop.second_order_wait
+
+    def _stop_reason(self, loop: _Loop, step: _Step) -> tuple[str, str] | None:
+        """``(status, message)`` when the loop must stop after ``step``, else None; relaxes
+        the experimental damping and proximal terms before convergence is declared."""
+        s = self.settings
+        payload_phase = loop.phase == "payload"
+        if loop.phase == "restore" and step.stationary:
+            return "infeasible", ""
+        if payload_phase and step.stationary and loop.sigma > 0:
+            loop.sigma = 0.0  # the proximal QP's gain understates the LP's: confirm with LPs
+            return None
+        if payload_phase and step.stationary and loop.damping_factor > 0:
+            # the damped LP stalls before the undamped one: relax the damping, and declare
+            # convergence only on the undamped LP
+            loop.damping_factor *= 0.1
+            if loop.damping_factor < 1e-3 * s.step_damping:
+                loop.damping_factor = 0.0
+            return None
+        small_step = step.accepted and step.scaled <= s.step_tolerance
+        if payload_phase and (step.stationary or small_step) and loop.current.carried.feasible:
+            return "converged", ""
+        if payload_phase and loop.current.carried.feasible and self._no_progress(loop):
+            return "converged", Status.CONVERGED.text + (
+                f" (progress rule: the payload gained less than "
+                f"{100 * s.progress_tolerance:.3g} % over the last {s.progress_window} "
+                "subproblems)"
+            )
+        if loop.trust.radius < s.min_trust_radius:
+            return "stalled", ""
+        return None
+
+    def _no_progress(self, loop: _Loop) -> bool:
+        """The payload gained less than ``progress_tolerance`` (relative) over the last
+        ``progress_window`` subproblems, all of the payload phase."""
+        s = self.settings
+        window = s.progress_window
+        if window <= 0 or len(loop.history) <= window:
+            return False
+        recent = loop.history[-window - 1 :]
+        if any(r.phase == "restore" for r in recent):
+            return False
+        gained = recent[-1].payload_kg - recent[0].payload_kg
+        return gained < s.progress_tolerance * max(1.0, recent[-1].payload_kg)
+
+    def _finish(self, loop: _Loop, status, message, stop_when_feasible, start_clock):
+        """The outcome: the best feasible iterate (or the least violating one) and words."""
+        best = loop.best
         if stop_when_feasible and best.carried.feasible:
             status = "converged"
         if not best.carried.feasible:
             # nothing carries zero payload: report the least violating trajectory found
-            best = current
+            best = loop.current
             if status != "interrupted":
                 status = "infeasible"
         blocking = ""
         if status == "infeasible":
-            blocking = self.describe_blocking(current.trajectory)
+            blocking = self.describe_blocking(loop.current.trajectory)
             message = f"{Status.INFEASIBLE.text}: {blocking}"
         elif not message:
             message = Status(status).text
         timing = dict(self.timing)
         timing["loop"] = time.perf_counter() - start_clock
         return ILPOutcome(
-            status, message, best, initial_it, history, timing, blocking, accepted_list
+            status, message, best, loop.initial, loop.history, timing, blocking, loop.accepted
         )
 
     def second_order(

@@ -87,6 +87,14 @@ class SolverSettings:
     second_order_regularisation : float, dimensionless
         ``delta`` of the proximal term ``delta max(1 kg, m) |d / S|^2 / 2`` that keeps the
         second-order step out of directions in which the Lagrangian is flat.
+    progress_window : int
+        The progress rule: converged also when the payload gained less than
+        ``progress_tolerance`` (relative) over the last ``progress_window`` subproblems of
+        the payload phase (0: off).  Successive LP converges linearly at an optimum that is
+        not a vertex, and its tail adds fractions of a percent over hundreds of LPs (a UR5
+        transfer: 0.8 % over 220 LPs); the message of such a result names the rule.
+    progress_tolerance : float, dimensionless
+        See ``progress_window``.
     step_tolerance : float, dimensionless
         Converged when the scaled step (inf-norm) is below this ...
     improvement_tolerance : float, dimensionless
@@ -165,6 +173,8 @@ class SolverSettings:
     second_order: bool = False
     second_order_steps: int = 12
     second_order_regularisation: float = 1e-6
+    progress_window: int = 10
+    progress_tolerance: float = 5e-4
     step_tolerance: float = 1e-6
     improvement_tolerance: float = 1e-4
     violation_tolerance: float = 1e-6
@@ -227,11 +237,21 @@ class SolverSettings:
             "violation_tolerance",
             "dense_tolerance",
             "correction_tolerance",
+            "progress_tolerance",
         )
         for name in positive:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise InputError(f"{name} must be a finite number > 0, got {value!r}")
+        if (
+            isinstance(self.progress_window, bool)
+            or not isinstance(self.progress_window, int)
+            or self.progress_window < 0
+        ):
+            raise InputError(
+                f"progress_window must be a non-negative integer (0: off), got "
+                f"{self.progress_window!r}"
+            )
         if not self.min_trust_radius <= self.initial_trust_radius <= self.max_trust_radius:
             raise InputError("trust radii must satisfy min <= initial <= max")
         if not 0 < self.accept_ratio < self.shrink_ratio < self.grow_ratio < 1:
