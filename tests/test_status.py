@@ -44,10 +44,22 @@ def _produced() -> dict[str, list[str]]:
     return found
 
 
+def _named() -> set[str]:
+    """Statuses the code names as members (``Status.MAX_ITERATIONS``), by value."""
+    found = set()
+    for path in sorted(PACKAGE.rglob("*.py")):
+        if path.name != "status.py":
+            for name in re.findall(r"\bStatus\.([A-Z_]+)\b", path.read_text(encoding="utf-8")):
+                found.add(Status[name].value)
+    return found
+
+
 def test_every_status_the_code_produces_is_a_member():
     produced = _produced()
     # the scan finds the loop's, the solve's and the sweeps' statuses (so it can fail)
-    assert {"converged", "max_iterations", "infeasible", "unverified", "error"} <= set(produced)
+    seen = set(produced) | _named()
+    assert {"converged", "max_iterations", "infeasible", "unverified", "error"} <= seen
+    assert {"stalled", "lp_failure", "unreachable"} <= set(produced)  # as literals
     values = {s.value for s in Status}
     unknown = {name: where for name, where in produced.items() if name not in values}
     assert not unknown, f"statuses without a Status member: {unknown}"
