@@ -546,7 +546,11 @@ def test_ctrl_c_still_writes_the_result(tmp_path):
     data = json.loads(out_file.read_text())
     assert data["status"] == "interrupted"
     assert data["payload_kg"] > 0
-    assert np.shape(data["q"]) == (800, 3)
+    # the answer is on the grid in use when the signal came (grid continuation: possibly a
+    # coarser one than the 800 nodes asked for); the file says which
+    assert np.shape(data["q"]) == (len(data["t"]), 3)
+    assert data["task"]["solver"]["nodes"] == 800
+    assert not data.get("grids") or data["grids"][-1]["nodes"] == len(data["t"])
 
 
 def test_ctrl_c_before_any_result_exits_130(capsys, monkeypatch):
@@ -627,7 +631,9 @@ def test_sigterm_still_writes_the_result(tmp_path):
     data = json.loads(out_file.read_text())
     assert data["status"] == "interrupted" and "SIGTERM" in data["message"]
     assert data["payload_kg"] > 0
-    assert np.shape(data["q"]) == (200, 6)
+    assert np.shape(data["q"]) == (len(data["t"]), 6)  # the grid in use (see above)
+    assert data["task"]["solver"]["nodes"] == 200
+    assert not data.get("grids") or data["grids"][-1]["nodes"] == len(data["t"])
 
 
 def test_sigterm_stops_a_sweep_with_the_finished_points(tmp_path):
