@@ -24,6 +24,13 @@ import numpy as np
 from .actuators import ActuatorModel
 from .capacity import carried_payload, row_coefficients
 
+#: A payload whose weight passes this close to a joint's axis, relative to the arm's size at
+#: the pose (the largest distance of the payload's centre of mass from the base or a joint),
+#: puts no holding torque on that joint: its torque per kilogram is round-off and is taken as
+#: zero.  An upright arm (Kinova at 0, 180, 180, 0, 180, 0 deg) carries its payload on every
+#: axis; RNEA's round-off there, ~1e-13 of the arm's size, gave static payloads of 1e13 kg.
+ZERO_MOMENT_ARM = 1e-9
+
 
 @dataclass
 class StaticPayload:
@@ -96,7 +103,46 @@ def holding_coefficients(
     poses = np.atleast_2d(np.asarray(poses, dtype=float))
     zero = np.zeros_like(poses)
     tau_robot, w = dynamics.split(poses, zero, zero)
+    w = np.where(np.abs(w) <= round_off_holding_torque(dynamics, poses)[:, None], 0.0, w)
     return row_coefficients(actuators, tau_robot, w, zero)
+
+
+def round_off_holding_torque(dynamics, poses: np.ndarray) -> np.ndarray:
+    """The holding torque per kilogram (N m / kg) below which a joint carries none, per pose.
+
+    At rest one kilogram of payload loads joint ``i`` with ``|w_i| = |g| d_i``, ``d_i`` the
+    distance of its line of weight from the joint's axis.  A moment arm below
+    :data:`ZERO_MOMENT_ARM` times the arm's size at the pose (the largest distance of the
+    payload's centre of mass from the base or a joint's origin) is round-off.
+
+    Parameters
+    ----------
+    dynamics : PinocchioDynamics
+        The arm with its payload shape.
+    poses : (P, n) array
+        Joint coordinates (rad, m).
+
+    Returns
+    -------
+    (P,) array
+        ``ZERO_MOMENT_ARM |g| L`` (N m / kg), ``L`` the arm's size at each pose (m).
+    """
+    import pinocchio as pin
+
+    robot = dynamics.robot
+    model = robot.model
+    data = model.createData()
+    com = robot.payload_placement.act(np.asarray(dynamics.payload.com_offset, dtype=float))
+    gravity = float(np.linalg.norm(model.gravity.linear))
+    sizes = np.empty(poses.shape[0])
+    for p, q in enumerate(poses):
+        pin.forwardKinematics(model, data, robot.configuration(q))
+        at = data.oMi[robot.payload_joint_id].act(com)
+        origins = np.array(
+            [np.zeros(3)] + [data.oMi[j].translation for j in range(1, model.njoints)]
+        )
+        sizes[p] = float(np.max(np.linalg.norm(at[None, :] - origins, axis=1)))
+    return ZERO_MOMENT_ARM * gravity * sizes
 
 
 def static_payload(

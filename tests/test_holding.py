@@ -13,7 +13,7 @@ import pytest
 
 import loadcap
 from loadcap.dynamics.pinocchio_ import PinocchioDynamics
-from loadcap.holding import holding_coefficients, static_payload
+from loadcap.holding import holding_coefficients, limited_by, static_payload
 from loadcap.sweeps.table import SweepTable
 from loadcap.trajectory import check_points
 from loadcap.transcription import Boundary, Layout, TrustRegion, build_lp
@@ -186,3 +186,64 @@ def test_knee_of_a_duration_table():
     table.rows = rows[:2]
     assert np.isnan(table.knee()[0])
     assert "no swept duration" in table.summary()
+
+
+#: Kinova Gen2 (j2s6s200) standing upright: every joint axis passes through the payload's
+#: line of weight (the bug report's "2.5e13 kg at the start")
+KINOVA_UPRIGHT_DEG = (0.0, 180.0, 180.0, 0.0, 180.0, 0.0)
+
+
+@pytest.fixture(scope="module")
+def kinova():
+    robot = loadcap.load_robot("kinova", payload_frame="j2s6s200_end_effector")
+    return robot, loadcap.BoxActuators.from_robot(robot), PinocchioDynamics(robot)
+
+
+def _moment_arms(robot, q) -> np.ndarray:
+    """Distance (m) of the payload's line of weight from each joint's axis, projected on
+    the horizontal: ``|J_v^T g| / |g|`` of the payload frame (independent of the regressor)."""
+    model, data = robot.model, robot.model.createData()
+    cfg = robot.configuration(q)
+    pin.computeJointJacobians(model, data, cfg)
+    pin.updateFramePlacements(model, data)
+    frame = model.getFrameId(robot.payload_frame)
+    J = pin.getFrameJacobian(model, data, frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+    g0 = model.gravity.linear
+    return np.abs(J.T @ g0) / np.linalg.norm(g0)
+
+
+def test_upright_arm_holds_an_unbounded_payload_not_a_round_off_one(kinova):
+    """The weight of a payload on every joint's axis loads no joint: unbounded, not the
+    1e13 kg that the holding torque's round-off (1e-12 N m/kg) gave before."""
+    robot, actuators, dynamics = kinova
+    q = np.radians(KINOVA_UPRIGHT_DEG)
+    assert _moment_arms(robot, q).max() < 1e-11  # on every axis, to round-off (arm 1.3 m)
+    start = static_payload(dynamics, actuators, q, "start")
+    assert start.holds_itself
+    assert start.payload_kg == np.inf
+    assert start.to_dict()["payload_kg"] is None
+    assert start.describe() == "unbounded (no limit depends on the payload)"
+    g, s = holding_coefficients(dynamics, actuators, q[None, :])
+    assert not np.any(s)  # the LP's holding rows at this pose are free of the mass too
+    # the answer of a motion from there is capped by the goal, never by the upright start
+    goal_q = np.radians([90.0, 150.0, 60.0, 45.0, 150.0, 90.0])
+    goal = static_payload(dynamics, actuators, goal_q, "goal")
+    assert limited_by(goal.payload_kg, {"start": start, "goal": goal}, held=True) == (
+        "holding at the goal"
+    )
+
+
+@pytest.mark.parametrize("tilt", [1e-3, 1e-6])
+def test_nearly_upright_arm_keeps_its_real_static_payload(kinova, tilt):
+    """A real moment arm, down to a micrometre, is not taken for round-off: the static
+    payload of the tilted arm matches the J^T F closed form."""
+    robot, actuators, dynamics = kinova
+    q = np.radians(KINOVA_UPRIGHT_DEG)
+    q[1] += tilt  # the shoulder leans the arm by ``tilt`` rad
+    arm = _moment_arms(robot, q).max()
+    assert tilt * 0.5 < arm < tilt * 2.0  # about tilt x the 1.1 m above the shoulder
+    got = static_payload(dynamics, actuators, q, "pose")
+    want = _jtf_static_payload(robot, actuators, q)
+    assert np.isfinite(got.payload_kg)
+    # w ~ 10 tilt N m/kg against its round-off ~1e-12: relative agreement ~1e-12 / (10 tilt)
+    assert got.payload_kg == pytest.approx(want, rel=1e-9 / tilt)
