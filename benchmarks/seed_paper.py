@@ -5,7 +5,9 @@ For nodes 25, 50, 100, 200, 400 and the ``euler`` and ``trapezoid`` schemes, the
 payload after and before optimisation, the number of LPs, the status, the wall time, the
 largest ``|tau_LP - tau_correction|`` relative to the torque limit (the seed's claim that
 the two approach each other as the grid is refined), the largest limit use on the
-verification's dense grid and the forward-simulation terminal error.  Under the table a few
+verification's dense grid and the largest shooting defects (each interval integrated from its
+node under the LP torques, against the next node: position relative to the motion's travel,
+rate relative to its peak; :func:`loadcap.verify.shooting_defects`).  Under the table a few
 sentences say, from the numbers, what converged and at what rate.
 
 Also the figures of the 100-node trapezoid run (``loadcap.plots.plot_result``), under
@@ -48,8 +50,8 @@ COLUMNS = [
     Column("time (s)", "time_s", "{:.2f}"),
     Column("max abs(tau_LP - tau_corr) / limit", "correction_max", fmt_e(1)),
     Column("dense-grid limit use", "dense_use_max", "{:.4f}"),
-    Column("sim. terminal error (rad)", "terminal_position_error", fmt_e(1)),
-    Column("sim. terminal error (rad/s)", "terminal_velocity_error", fmt_e(1)),
+    Column("shooting defect, position (of travel)", "position_defect_max", fmt_e(1)),
+    Column("shooting defect, rate (of peak)", "velocity_defect_max", fmt_e(1)),
 ]
 TIGHT_COLUMNS = [
     Column("nodes", "nodes"),
@@ -85,8 +87,8 @@ def run_one(task: loadcap.Task, nodes: int, scheme: str) -> tuple[dict, loadcap.
         "time_s": elapsed,
         "correction_max": v.get("correction_max"),
         "dense_use_max": v.get("dense_use_max"),
-        "terminal_position_error": sim.get("terminal_position_error"),
-        "terminal_velocity_error": sim.get("terminal_velocity_error"),
+        "position_defect_max": sim.get("position_defect_max"),
+        "velocity_defect_max": sim.get("velocity_defect_max"),
         "node_use_max": v.get("node_use_max"),
         "correction_rl_max": v.get("correction_rl_max"),
         "model_discrepancy": v.get("model_discrepancy"),
@@ -152,12 +154,12 @@ def findings(rows: Sequence[dict]) -> list[str]:
             out.append(sentence + ".")
 
         dense = [None if r["dense_use_max"] is None else r["dense_use_max"] - 1 for r in rs]
-        sim = [r["terminal_position_error"] for r in rs]
+        sim = [r["position_defect_max"] for r in rs]
         if len(rs) >= 2:
             out.append(
                 f"{scheme}: the limit excess between the nodes (dense grid) falls as "
-                f"nodes^-{_order(nodes, dense):.2f} and the forward-simulation terminal error "
-                f"as nodes^-{_order(nodes, sim):.2f}."
+                f"nodes^-{_order(nodes, dense):.2f} and the largest shooting defect (position, "
+                f"of the travel) as nodes^-{_order(nodes, sim):.2f}."
             )
 
         corr = [r["correction_max"] for r in rs]
@@ -172,7 +174,7 @@ def findings(rows: Sequence[dict]) -> list[str]:
                     "same trajectory, so their difference is the LP model's linearisation error "
                     "over the last accepted step, not a discretisation error, and the grid does "
                     "not enter it; the grid's error shows between the nodes (dense grid) and in "
-                    "the forward simulation instead."
+                    "the shooting defects instead."
                 )
             elif p >= 0.5 and corr[-1] < corr[0] / 3:
                 out.append(

@@ -148,7 +148,10 @@ class SolverSettings:
     max_nodes : int
         Largest grid a refinement goes to (<= MAX_NODES).
     simulate : bool
-        Run the forward simulation of the verification (check 3).
+        Compute the shooting defects of the verification (check 3,
+        :func:`loadcap.verify.shooting_defects`): each interval integrated from its node
+        under the LP torques and compared with the next node, relative to the motion;
+        reported, never required for ``converged``.
     cross_check : bool
         Also compute the correction torques with the Rodrigues-Lagrange model.
     """
