@@ -123,8 +123,10 @@ class GridSolver(Protocol):
         (``max_iterations`` or ``time_limit``)."""
         ...
 
-    def carries(self, trajectory: Trajectory) -> bool:
-        """Some payload (zero included) meets every limit along ``trajectory`` on its grid."""
+    def merit(self, trajectory: Trajectory) -> tuple[bool, float]:
+        """How the loop rates ``trajectory`` as a start on its grid: whether some payload
+        (zero included) meets every limit along it, and then the payload it carries (kg),
+        else minus its mean limit excess at zero payload (the restoration phase's merit)."""
         ...
 
     def __call__(
@@ -197,27 +199,64 @@ def transfer(trajectory: Trajectory, nodes: int) -> Trajectory:
     )
 
 
-def warm_start(run: GridRun, nodes: int, solver: GridSolver, tries: int = 8) -> Trajectory | None:
-    """The start on a grid of ``nodes`` nodes from ``run``'s answer: its best iterate
-    interpolated (:func:`transfer`), or, when that carries no payload on the new grid, the
-    latest of its other accepted iterates that does (at most ``tries`` in all); None when
-    none does.
+#: weights of the interpolated answer tried, in turn, in a blend with the grid's own start
+BLENDS = (0.99, 0.97, 0.9, 0.75, 0.5)
 
-    An optimum is often squeezed from both sides (a row whose use grows with the mass caps
-    the payload, another whose use falls with it bounds it from below, both tight); moved
-    onto other check points its payload interval can be empty, and the restoration phase
-    that would then start works at zero payload, far from the answer.  An earlier iterate is
-    less tight.
+
+def blend(first: Trajectory, second: Trajectory, weight: float) -> Trajectory:
+    """``weight * first + (1 - weight) * second`` on their common grid: the scheme's
+    equations are linear, so the blend of two trajectories that satisfy them (and reach the
+    same boundary states) does too."""
+    w = float(weight)
+    return Trajectory(
+        first.t.copy(),
+        w * first.q + (1 - w) * second.q,
+        w * first.v + (1 - w) * second.v,
+        w * first.a + (1 - w) * second.a,
+        first.scheme,
+    )
+
+
+def warm_start(
+    run: GridRun, nodes: int, solver: GridSolver, start_on: Callable[[int], Trajectory]
+) -> Trajectory | None:
+    """The start on a grid of ``nodes`` nodes from ``run``'s answer, or None.
+
+    Candidates: the answer interpolated (:func:`transfer`), its blends (:func:`blend`) with
+    the grid's own start ``start_on(nodes)`` at the weights :data:`BLENDS`, and that start
+    itself; the one the loop rates best (:meth:`GridSolver.merit`: a trajectory that carries
+    a payload before one that does not, then the larger payload, or the smaller excess at
+    zero payload) is returned, the interpolated answer at a tie.  None when ``run`` has no
+    answer that carries a payload.
+
+    Why: an answer rides its limits at its own check points, and between them its speed can
+    bulge over a speed limit (a row no payload relieves) or its payload interval can be
+    empty (a row whose use falls with the mass bounds it from below, tight as well).  Such a
+    start sends the loop into the restoration phase, at zero payload, which from a start
+    that violates the limits at zero payload far more than the grid's own start can fail.
+    A blend stays close to the answer and usually carries almost its payload; when neither
+    carries any (UR10 and UR5 with free ends: the quintic exceeds the speed limits, the
+    interpolated answer by ~1 % at a few control points) the interpolated answer is the
+    better start for the restoration (UR10: 1 restoration LP, 40 LPs in all, against 68
+    from the quintic).
     """
     best = run.outcome.iterate
-    candidates = [best] + [it for _, it in reversed(run.outcome.accepted) if it is not best]
-    for it in candidates[:tries]:
-        if not it.carried.feasible:
-            continue
-        start = transfer(it.trajectory, nodes)
-        if solver.carries(start):
-            return start
-    return None
+    if not best.carried.feasible:
+        return None
+    moved = transfer(best.trajectory, nodes)
+    first = solver.merit(moved)
+    if first[0]:
+        return moved
+    anchor = start_on(nodes)
+    candidates = [(first, 0, moved)]
+    if solver.merit(anchor)[0]:
+        for rank, weight in enumerate(BLENDS, start=1):
+            mixed = blend(moved, anchor, weight)
+            candidates.append((solver.merit(mixed), rank, mixed))
+            if candidates[-1][0][0]:
+                break  # the largest weight that carries a payload
+    candidates.append((solver.merit(anchor), len(BLENDS) + 1, anchor))
+    return max(candidates, key=lambda c: (c[0], -c[1]))[2]
 
 
 def solve_on_grids(
@@ -264,7 +303,7 @@ def solve_on_grids(
             break
         start = None
         if current.status != "infeasible":
-            start = warm_start(current, schedule[j + 1], run)
+            start = warm_start(current, schedule[j + 1], run, start_on)
         if start is None:
             # a coarse grid proves nothing about a finer one: the requested grid starts afresh
             last = schedule[-1]
@@ -330,7 +369,7 @@ def refine_until_verified(
         if refinements >= settings.max_refinements or finer is None or spent:
             verdict.message += refinement_stop_clause(runs, settings, spent)
             break
-        start = warm_start(runs[-1], finer, run)
+        start = warm_start(runs[-1], finer, run, start_on)
         if start is None:  # nothing transfers: the refined grid starts afresh
             start = start_on(finer)
         runs.append(run(finer, start, "refined", grid_settings(settings, finer, "refined")))

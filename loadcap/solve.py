@@ -273,11 +273,7 @@ class _Grids:
         self.offset = 0
         self.verification_s = 0.0
         self._hand = None
-        self.holding = (
-            holding_coefficients(dynamics, task.actuators, held_poses(boundary))
-            if task.settings.ends == "held"
-            else None
-        )
+        self._judge: PayloadILP | None = None  # evaluates warm starts (no loop run)
 
     def record(self, rec: IterationRecord) -> None:
         rec.iteration += self.offset
@@ -297,16 +293,15 @@ class _Grids:
             return "time_limit"
         return ""
 
-    def carries(self, trajectory: Trajectory) -> bool:
-        s = self.settings
-        return payload_along(
-            self.dynamics,
-            trajectory,
-            self.task.actuators,
-            tolerance=s.violation_tolerance,
-            midpoints=s.midpoint_limits,
-            holding=self.holding,
-        ).feasible
+    def merit(self, trajectory: Trajectory) -> tuple[bool, float]:
+        if self._judge is None:
+            self._judge = PayloadILP(
+                self.dynamics, self.task.actuators, self.boundary, self.settings
+            )
+        carried = self._judge.evaluate(trajectory).carried
+        if carried.feasible:
+            return True, float(carried.payload_kg)
+        return False, self._judge.restoration_merit(trajectory)
 
     def __call__(self, nodes, start, purpose, settings) -> GridRun:
         s = self.settings

@@ -7,16 +7,25 @@ interpolation against the closed-form quintic.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 from conftest import ROOT
 from test_properties import limit_use, loaded_model, rnea
 
 import loadcap
-from loadcap.continuation import grid_schedule, refinable, refined_nodes, transfer
+from loadcap.continuation import (
+    blend,
+    grid_schedule,
+    refinable,
+    refined_nodes,
+    transfer,
+    warm_start,
+)
 from loadcap.errors import InputError
 from loadcap.settings import SolverSettings
-from loadcap.trajectory import quintic
+from loadcap.trajectory import project_to_goal, quintic
 from loadcap.verify import Verification
 
 SEED_TASK = ROOT / "robots" / "yang3dof.toml"
@@ -240,3 +249,55 @@ def test_refinement_stops_at_its_cap_as_unverified(seed_task, caps, grids, words
     assert words in result.message and "is reached" in result.message
     assert _euler_dense_use(seed_task, result) > 1.02  # the answer really fails the check
     assert result.t.size == grids[-1]
+
+
+# ------------------------------------------------------------------ warm starts
+
+
+class _SpeedLimited:
+    """A stand-in for the loop's judgement of a start: it carries a payload when its peak
+    speed is within ``limit``, the more the faster it is (as an answer riding its limits
+    does); otherwise its merit is minus the excess."""
+
+    def __init__(self, limit: float) -> None:
+        self.limit = limit
+
+    def merit(self, trajectory):
+        peak = float(np.abs(trajectory.v).max())
+        return (True, peak) if peak <= self.limit else (False, self.limit - peak)
+
+
+def _run_of(trajectory):
+    iterate = SimpleNamespace(carried=SimpleNamespace(feasible=True), trajectory=trajectory)
+    return SimpleNamespace(outcome=SimpleNamespace(iterate=iterate, accepted=[(0, iterate)]))
+
+
+@pytest.mark.parametrize(
+    ("limit", "expected"),
+    [
+        (2.0, "moved"),  # the interpolated answer carries: taken as it is
+        (1.8, 0.75),  # the largest weight of BLENDS whose blend carries
+        (1.4, "anchor"),  # nothing carries: the smaller excess
+    ],
+)
+def test_warm_start_blends_towards_a_start_that_carries(limit, expected):
+    start, goal, duration = np.zeros(1), np.ones(1), 1.0
+    answer = quintic(start, goal, duration, 26)  # peak speed ~1.875 rad/s
+    third = np.linspace(0.0, duration, 100) < duration / 3
+    last = np.linspace(0.0, duration, 100) > 2 * duration / 3
+    a = (4.5 * third - 4.5 * last)[:, None]  # bang-coast-bang: peak ~1.5 rad/s
+    anchor = project_to_goal(a, start, start, goal, start, duration, "trapezoid")
+    chosen = warm_start(_run_of(answer), 100, _SpeedLimited(limit), lambda nodes: anchor)
+    moved = transfer(answer, 100)
+    if expected == "moved":
+        want = moved
+    elif expected == "anchor":
+        want = anchor
+    else:
+        want = blend(moved, anchor, expected)
+    np.testing.assert_allclose(chosen.q, want.q, atol=1e-12)
+    np.testing.assert_allclose(chosen.a, want.a, atol=1e-12)
+    assert chosen.residual() <= 1e-12  # a blend keeps the scheme exact
+    np.testing.assert_allclose(chosen.q[-1], goal, atol=1e-12)
+    if expected == 0.75:  # and the next larger weight would not have carried
+        assert np.abs(blend(moved, anchor, 0.9).v).max() > limit >= np.abs(chosen.v).max()
