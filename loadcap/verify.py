@@ -44,8 +44,13 @@ from .settings import SolverSettings
 from .trajectory import Trajectory
 
 #: largest excursion outside a joint range between the check points, as a fraction of the
-#: narrowest joint range
-RANGE_TOLERANCE = 1e-4
+#: narrowest joint range.  The ranges hold at the nodes and at the middle Bernstein control
+#: points (trapezoid; euler's position is linear between nodes), whose convex hull holds the
+#: curve, so the dense grid sees the LP's feasibility error only (measured <= 1e-9 rad on the
+#: seed task with a binding 4 deg range); 1e-5 of a range of 0.1 rad or more still admits
+#: the violation_tolerance (1e-6) that an accepted iterate may have.  1e-4 before the
+#: control-point rows, when the curve could bulge out between the check points.
+RANGE_TOLERANCE = 1e-5
 
 
 def torque_scale(actuators: ActuatorModel) -> np.ndarray:
@@ -338,8 +343,8 @@ def verify(
             f"({worst['joint']}, {worst['limit']}, t = {worst['t_s']:.4g} s; tolerance "
             f"{100 * settings.dense_tolerance:.3g} %): use more nodes"
         )
-    # the ranges hold exactly at the nodes and midpoints; between them the interpolated
-    # position may bulge out by a second-order amount
+    # the ranges hold at the nodes and the position's control points, whose hull holds the
+    # curve: between them only the LP's feasibility error remains (see RANGE_TOLERANCE)
     span = dynamics.robot.limits.upper - dynamics.robot.limits.lower
     finite_span = span[np.isfinite(span)]
     range_tolerance = RANGE_TOLERANCE * (float(finite_span.min()) if finite_span.size else 1.0)

@@ -47,7 +47,7 @@ MAX_LPS = 40
 CHAIN_IMPROVEMENT = 1e-3
 #: slack on the joint ranges between the check points, as a fraction of the narrowest
 #: range: the tolerance the solver's verification states (loadcap.verify.RANGE_TOLERANCE)
-RANGE_TOLERANCE = 1e-4
+RANGE_TOLERANCE = 1e-5
 #: round-off allowed on top of the node tolerance
 ROUND_OFF = 1e-9
 
