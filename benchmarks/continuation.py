@@ -1,6 +1,6 @@
 """Grid continuation against a direct solve: subproblems, time, payload, status.
 
-Run: ``.venv/bin/python benchmarks/continuation.py [--second-order off] [--tasks seed,ur5]``;
+Run: ``.venv/bin/python benchmarks/continuation.py [--second-order on] [--tasks seed,ur5]``;
 writes ``benchmarks/results/continuation.md`` (or the path of ``--out``).  Each task is
 solved with the default settings and three grid plans: ``direct`` (no continuation),
 ``two-level`` (``coarse_nodes`` 25, ``grid_ratio`` 4: 26 -> 100 nodes) and ``ladder``
@@ -69,13 +69,13 @@ def run(task, overrides: dict) -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--second-order", choices=("on", "off"), default="on")
+    parser.add_argument("--second-order", choices=("on", "off", "default"), default="default")
     parser.add_argument("--tasks", default="seed,ur5,ur5-free,panda,ur10,ur10-free")
     parser.add_argument("--plans", default=",".join(PLANS))
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "continuation.md"))
     args = parser.parse_args(argv)
     available = tasks()
-    so = {"second_order": args.second_order == "on"}
+    so = {} if args.second_order == "default" else {"second_order": args.second_order == "on"}
     rows = []
     header = (
         "| task | plan | status | payload (kg) | subproblems (LPs) | time (s) | grids "
