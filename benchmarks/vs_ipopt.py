@@ -13,7 +13,10 @@ motions: 6 and 7 DOF, continuous joints, a pose held with start == goal), in one
   solving; in this process, CasADi already imported); and IPOPT with the limits at the
   nodes only (what an expert would write first): time and payload.  See
   ``benchmarks/_ipopt.py`` for the NLP and the options (tol 1e-8, MUMPS, exact Hessian).
-* the ratios loadcap payload / IPOPT payload (nodes and midpoints, the same problem) and
+* when loadcap's final grid is not the requested one (it refines the grid until the
+  dense-grid check passes), IPOPT (nodes and midpoints) on that final grid too;
+* the ratios loadcap payload / IPOPT payload (nodes and midpoints, on loadcap's final
+  grid: the same problem) and
   loadcap whole process / IPOPT nodes-only wall time.
 
 Two formulations: *held ends* (loadcap's default ``ends = "held"``: the payload also held at
@@ -212,7 +215,8 @@ def run_loadcap(task: loadcap.Task, held: bool | None, workdir: Path) -> dict:
         last = (proc.stderr.strip().splitlines() or ["no output"])[-1]
         return {"lc_status": f"error (exit {proc.returncode}): {last}", "lc_wall": wall}
     result = json.loads(out.read_text())
-    grids = result.get("grids")
+    # grid continuation and refinement: one entry per grid solved, coarse to final
+    grids = [g["nodes"] if isinstance(g, dict) else g for g in result.get("grids") or []]
     nodes = len(result["t"])
     return {
         "lc_status": result["status"],
@@ -221,6 +225,7 @@ def run_loadcap(task: loadcap.Task, held: bool | None, workdir: Path) -> dict:
         "lc_wall": wall,
         "lc_inproc": result.get("timing_s", {}).get("total"),
         "lc_grid": "->".join(str(g) for g in grids) if grids else str(nodes),
+        "lc_nodes": nodes,
     }
 
 
@@ -249,14 +254,25 @@ def ipopt_row(task: loadcap.Task, held: bool) -> dict:
     return row
 
 
+def final_grid_row(task: loadcap.Task, held: bool, row: dict) -> dict:
+    """IPOPT (nodes and midpoints) on loadcap's final grid, when refinement changed it: the
+    payload ratio compares the same discretisation."""
+    nodes = row.get("lc_nodes")
+    if nodes is None or nodes == task.settings.nodes:
+        return {}
+    res = solve_ipopt(task, Formulation(held_ends=held), nodes=nodes)
+    return _ipopt_fields("final", res)
+
+
 def ratios(row: dict) -> dict:
     def div(a, b):
         if a is None or b is None or not (math.isfinite(a) and math.isfinite(b)) or b == 0:
             return math.nan
         return a / b
 
+    reference = row["final_payload"] if "final_payload" in row else row.get("mid_payload")
     return {
-        "payload_ratio": div(row.get("lc_payload"), row.get("mid_payload")),
+        "payload_ratio": div(row.get("lc_payload"), reference),
         "time_ratio": div(row.get("lc_wall"), row.get("nodes_wall")),
     }
 
@@ -280,6 +296,7 @@ def run_case(case: Case, workdir: Path, has_ends: bool) -> dict[str, dict]:
                 break  # the static checks do not bind: the same problem's answer
         if has_ends or not held:
             row.update(run_loadcap(task, held if has_ends else None, workdir))
+            row.update(final_grid_row(task, held, row))
         else:
             row["lc_status"] = "n/a (no ends setting)"
         row.update(ratios(row))
@@ -317,6 +334,12 @@ def _wall(prefix: str) -> Callable[[dict], str]:
     return fmt
 
 
+def _final_payload(row: dict) -> str:
+    if "final_raw_payload" not in row:
+        return "-"
+    return _ipopt_payload("final")(row) + f" ({row['lc_nodes']} nodes)"
+
+
 class RowColumn(Column):
     """A column printed from the whole row."""
 
@@ -345,6 +368,7 @@ COLUMNS = [
     RowColumn("IPOPT wall (s) (build+solve)", "mid_wall", _wall("mid")),
     RowColumn("IPOPT nodes-only payload (kg)", "nodes_payload", _ipopt_payload("nodes")),
     RowColumn("nodes-only wall (s) (build+solve)", "nodes_wall", _wall("nodes")),
+    RowColumn("IPOPT on the final grid (kg)", "final_payload", _final_payload),
     Column("payload loadcap/IPOPT", "payload_ratio", "{:.3%}"),
     Column("time loadcap/nodes-only", "time_ratio", fmt_g(3)),
 ]
@@ -366,6 +390,8 @@ CSV_KEYS = [
         for p in ("mid", "nodes")
         for k in ("payload", "raw_payload", "status", "iterations", "wall", "build", "solve")
     ),
+    "lc_nodes",
+    *(f"final_{k}" for k in ("payload", "raw_payload", "status", "iterations", "wall")),
     "mid_violation",
     "nodes_violation",
     "payload_ratio",
@@ -405,7 +431,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "Hessian, started from loadcap's quintic with m = 0). IPOPT wall = building the "
         "CasADi expressions and solver (`expand`, symbolic exact Hessian) + solving, in this "
         "process. *Nodes-only*: every limit at the nodes only (no midpoints, no control "
-        "points). payload ratio = loadcap / IPOPT (nodes and midpoints, the same problem); "
+        "points). loadcap refines its grid when the dense-grid check fails (final grid = the "
+        "grids it solved, coarse to final); where its final grid is not the requested one, "
+        "IPOPT also solves that grid. payload ratio = loadcap / IPOPT (nodes and midpoints, "
+        "on loadcap's final grid: the same problem); "
         "time ratio = loadcap whole process / IPOPT nodes-only wall. *Static payload*: the "
         "least of what the arm holds still at the start and at the goal (closed form); "
         "*limited by holding* when IPOPT's held-ends optimum equals it. An IPOPT payload is "
