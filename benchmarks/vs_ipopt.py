@@ -68,6 +68,8 @@ import loadcap  # noqa: E402
 LOADCAP = ROOT / ".venv" / "bin" / "loadcap"
 #: relative payload difference below which the two formulations count as the same answer
 SAME_ANSWER = 1e-6
+#: a loadcap run longer than this is stopped (SIGTERM: it writes its best iterate), s
+LOADCAP_TIMEOUT_S = 600.0
 PANDA_LOCKED = {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}
 
 
@@ -190,10 +192,14 @@ def toml_text(data: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def run_loadcap(task: loadcap.Task, held: bool | None, workdir: Path) -> dict:
+def run_loadcap(
+    task: loadcap.Task, held: bool | None, workdir: Path, timeout_s: float | None = None
+) -> dict:
     """Solve ``task`` with the ``loadcap`` command in a fresh process; what the row needs.
 
-    ``held`` sets ``ends`` (None: leave loadcap's default, for a loadcap without it).
+    ``held`` sets ``ends`` (None: leave loadcap's default, for a loadcap without it).  A run
+    longer than ``timeout_s`` gets SIGTERM (loadcap then writes its best iterate) and its
+    status is marked as stopped by the benchmark.
     """
     data = task.to_dict()
     if held is not None:
@@ -204,22 +210,31 @@ def run_loadcap(task: loadcap.Task, held: bool | None, workdir: Path) -> dict:
     path.write_text(toml_text(data))
     exe = str(LOADCAP) if LOADCAP.exists() else "loadcap"
     clock = time.perf_counter()
-    proc = subprocess.run(
+    proc = subprocess.Popen(
         [exe, "solve", str(path), "--out", str(out), "--quiet"],
-        capture_output=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
         cwd=workdir,
     )
+    stopped = False
+    try:
+        _, stderr = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        stopped = True
+        proc.terminate()
+        _, stderr = proc.communicate()
     wall = time.perf_counter() - clock
     if not out.exists():
-        last = (proc.stderr.strip().splitlines() or ["no output"])[-1]
-        return {"lc_status": f"error (exit {proc.returncode}): {last}", "lc_wall": wall}
+        last = (stderr.strip().splitlines() or ["no output"])[-1]
+        why = f"stopped at {timeout_s:g} s" if stopped else f"error (exit {proc.returncode})"
+        return {"lc_status": f"{why}: {last}", "lc_wall": wall}
     result = json.loads(out.read_text())
     # grid continuation and refinement: one entry per grid solved, coarse to final
     grids = [g["nodes"] if isinstance(g, dict) else g for g in result.get("grids") or []]
     nodes = len(result["t"])
     return {
-        "lc_status": result["status"],
+        "lc_status": result["status"] + (f" (stopped at {timeout_s:g} s)" if stopped else ""),
         "lc_payload": result["payload_kg"],
         "lc_subproblems": result.get("iterations", len(result.get("history", []))),
         "lc_wall": wall,
@@ -277,7 +292,9 @@ def ratios(row: dict) -> dict:
     }
 
 
-def run_case(case: Case, workdir: Path, has_ends: bool) -> dict[str, dict]:
+def run_case(
+    case: Case, workdir: Path, has_ends: bool, timeout_s: float | None = None
+) -> dict[str, dict]:
     """The row of each formulation (``classic`` only where its optimum differs)."""
     task = case.task()
     static = min(static_payload(task, task.start), static_payload(task, task.goal))
@@ -295,7 +312,7 @@ def run_case(case: Case, workdir: Path, has_ends: bool) -> dict[str, dict]:
             if abs(row["mid_raw_payload"] - held_mid) <= SAME_ANSWER * max(1.0, abs(held_mid)):
                 break  # the static checks do not bind: the same problem's answer
         if has_ends or not held:
-            row.update(run_loadcap(task, held if has_ends else None, workdir))
+            row.update(run_loadcap(task, held if has_ends else None, workdir, timeout_s))
             row.update(final_grid_row(task, held, row))
         else:
             row["lc_status"] = "n/a (no ends setting)"
@@ -450,7 +467,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     held_rows, classic_rows = [], []
     with tempfile.TemporaryDirectory(prefix="vs_ipopt.") as tmp:
         for case in cases:
-            rows = run_case(case, Path(tmp), has_ends)
+            rows = run_case(case, Path(tmp), has_ends, LOADCAP_TIMEOUT_S)
             held_rows.append(rows["held"])
             if "classic" in rows:
                 classic_rows.append(rows["classic"])
