@@ -205,7 +205,12 @@ def main(argv: Sequence[str] | None = None) -> tuple[list[dict], list[dict]]:
 
     seed = loadcap.load_task(SEED_TASK)
     loadcap.solve(seed, nodes=grid[0], max_iterations=1)  # warm-up: imports, first LP
-    node_rows = [measure(SEED_TASK, repeats, fresh, nodes=k, max_iterations=cap) for k in grid]
+    # one grid per run: the LP's cost against its size (continuation would solve a coarse
+    # grid within the capped iterations)
+    node_rows = [
+        measure(SEED_TASK, repeats, fresh, nodes=k, max_iterations=cap, grid_continuation=False)
+        for k in grid
+    ]
     report.add(f"## Time and memory against nodes (seed arm, max_iterations={cap})")
     report.add()
     report.table(
@@ -228,7 +233,9 @@ def main(argv: Sequence[str] | None = None) -> tuple[list[dict], list[dict]]:
 
     dof_rows = []
     for label, path in DOF_ROBOTS:
-        row = measure(path, repeats, fresh, nodes=dof_nodes, max_iterations=cap)
+        row = measure(
+            path, repeats, fresh, nodes=dof_nodes, max_iterations=cap, grid_continuation=False
+        )
         row["robot"] = label
         dof_rows.append(row)
     report.add()

@@ -132,7 +132,9 @@ def round_off_holding_torque(dynamics, poses: np.ndarray) -> np.ndarray:
     robot = dynamics.robot
     model = robot.model
     data = model.createData()
-    com = robot.payload_placement.act(np.asarray(dynamics.payload.com_offset, dtype=float))
+    payload = getattr(dynamics, "payload", None)  # a model without one: the frame's origin
+    offset = np.zeros(3) if payload is None else np.asarray(payload.com_offset, dtype=float)
+    com = robot.payload_placement.act(offset)
     gravity = float(np.linalg.norm(model.gravity.linear))
     sizes = np.empty(poses.shape[0])
     for p, q in enumerate(poses):

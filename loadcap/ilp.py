@@ -65,7 +65,9 @@ from .eqp import (
     torque_multipliers,
 )
 from .holding import held_poses, holding_coefficients
+from .interior import InteriorPoint
 from .lp import LPOutcome, solve_lp
+from .schemes import get_scheme
 from .settings import SolverSettings
 from .status import Status
 from .trajectory import CheckPoints, Trajectory, check_points, integrate, project_to_goal
@@ -218,6 +220,10 @@ class _Loop:
     last_lp_status: str = ""
     next_second_order: int = 1
     second_order_wait: int = 1
+    payload_lps: int = 0
+    interior: str = ""
+    interior_runs: int = 0
+    next_interior: int = 0
 
 
 @dataclass
@@ -396,6 +402,9 @@ class PayloadILP:
                 self._decide(loop, step)
                 if self._wants_second_order(loop, step, iteration):
                     self._second_order_phase(loop, step, iteration)
+                if self._wants_interior(loop, step):
+                    remaining = s.time_limit_s - (time.perf_counter() - start_clock)
+                    self._interior_phase(loop, step, remaining)
                 reason = self._stop_reason(loop, step)
                 if reason is not None:
                     status, message = reason
@@ -610,6 +619,83 @@ class PayloadILP:
             loop.second_order_wait *= 2
         loop.next_second_order = iteration + loop.second_order_wait
 
+    def _wants_interior(self, loop: _Loop, step: _Step) -> bool:
+        s = self.settings
+        if step.accepted and loop.phase == "payload" and step.lp.x is not None:
+            loop.payload_lps += 1
+        if not s.interior_point or self.soft or loop.phase != "payload":
+            return False
+        if get_scheme(s.scheme).pins_last_acceleration:
+            # explicit Euler is first order: its exact discrete optimum rides the limits
+            # where the interpolation between nodes misses them (measured: 2.7 % over on the
+            # dense grid at 200 nodes on the seed task, not falling with refinement)
+            return False
+        # once converged, never again; after a phase that did not converge, again after
+        # ten more LPs, at most three phases a grid
+        if loop.interior == "converged" or loop.interior_runs >= 3:
+            return False
+        if step.iteration < loop.next_interior:
+            return False
+        if not loop.current.carried.feasible or step.lp.z is None:
+            return False
+        small = step.accepted and step.actual < s.interior_trigger * max(
+            1.0, loop.current.payload_kg
+        )
+        return loop.payload_lps >= 3 and (small or step.stationary)
+
+    def _interior_phase(self, loop: _Loop, step: _Step, time_left_s: float) -> None:
+        """The interior-point phase from the current iterate (:mod:`loadcap.interior`);
+        its answer replaces the current iterate when its closed-form payload is larger."""
+        t0 = time.perf_counter()
+        current = loop.current
+        phase = InteriorPoint(
+            self.dynamics,
+            self.actuators,
+            self.boundary,
+            self.points_of(current.trajectory),
+            self.holding,
+            self.scales,
+        )
+        out = phase.run(
+            current.trajectory,
+            current.payload_kg,
+            max_steps=self.settings.interior_steps,
+            time_limit_s=max(time_left_s, 0.0),
+            duals=step.lp.z,
+        )
+        # the scheme and the boundary states exactly (the KKT solve holds them to 1e-12)
+        candidate = self.evaluate(
+            self.trial(out.trajectory, np.zeros_like(out.trajectory.a)), None, out.payload_kg
+        )
+        actual = self.merit(candidate) - self.merit(current)
+        # judged by the merit like any step: an answer a hair over a limit (the rows the
+        # start exceeded within the tolerance keep that room) is taken, and the LPs polish it
+        accepted = bool(np.isfinite(actual) and actual > 0)
+        predicted = out.payload_kg - current.payload_kg
+        elapsed = time.perf_counter() - t0
+        self.timing["interior"] = self.timing.get("interior", 0.0) + elapsed
+        if accepted:
+            loop.current = candidate
+            loop.accepted.append((len(loop.history) + 1, candidate))
+            self._keep_best(loop)
+        if not accepted:
+            loop.interior = f"{out.ending}, not taken"
+        elif candidate.carried.feasible:
+            loop.interior = out.ending
+        else:
+            loop.interior = f"{out.ending}, polished by the LPs"
+        loop.interior_runs += 1
+        loop.next_interior = step.iteration + 10
+        self._record(
+            loop,
+            IterationRecord(
+                len(loop.history) + 1, "interior", loop.current.payload_kg, predicted, actual,
+                actual / predicted if predicted > 0 else math.nan, accepted, loop.trust.radius,
+                math.nan, candidate.carried.violation,
+                f"interior point: {out.iterations} Newton steps, {out.ending}", elapsed,
+            ),
+        )
+
     def _stop_reason(self, loop: _Loop, step: _Step) -> tuple[str, str] | None:
         """``(status, message)`` when the loop must stop after ``step``, else None; relaxes
         the experimental damping and proximal terms before convergence is declared."""
@@ -627,6 +713,11 @@ class PayloadILP:
             if loop.damping_factor < 1e-3 * s.step_damping:
                 loop.damping_factor = 0.0
             return None
+        if payload_phase and loop.interior == "converged" and loop.current.carried.feasible:
+            return "converged", (
+                "converged: the interior-point phase met the KKT conditions of the transcribed "
+                "problem and every limit holds at the check points"
+            )
         small_step = step.accepted and step.scaled <= s.step_tolerance
         if payload_phase and (step.stationary or small_step) and loop.current.carried.feasible:
             return "converged", ""

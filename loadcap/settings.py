@@ -74,6 +74,20 @@ class SolverSettings:
         subproblems to a local optimum of 47.4 kg where pure LPs need ~300 to reach
         47.8 kg; on the seed task it ends at the 85.0 kg optimum (pure LPs: 86.4 kg) and
         on the Panda its QPs are slow.  Kept for study, not the default.
+    interior_point : bool
+        The second-order phase (default on, :mod:`loadcap.interior`): once the LPs have
+        found a feasible trajectory and their gain has fallen below ``interior_trigger``,
+        primal-dual interior-point Newton steps with the exact Hessian of the Lagrangian
+        finish the solve from there (every iterate strictly within the limits); its answer
+        is taken when its closed-form payload beats the LPs'.  Measured on the seed task at
+        100 nodes: from the 10th LP's 84.95 kg to 86.4728 kg (the optimum an independent
+        IPOPT solve finds, to 6 digits) in ~45 Newton steps.
+    interior_steps : int
+        Largest number of Newton steps of the phase.
+    interior_trigger : float, dimensionless
+        The phase starts after an accepted LP that gained less than this fraction of the
+        payload (or at LP stationarity), once at least three LPs of the payload phase were
+        accepted.
     second_order : bool
         Experimental, off by default: after an accepted LP, take Newton steps on the KKT
         conditions of the LP's active set (an equality-constrained QP with the Hessian of the
@@ -173,6 +187,9 @@ class SolverSettings:
     shrink_ratio: float = 0.25
     step_damping: float = 0.0
     proximal_weight: float = 0.0
+    interior_point: bool = True
+    interior_steps: int = 80
+    interior_trigger: float = 2e-3
     second_order: bool = False
     second_order_steps: int = 12
     second_order_regularisation: float = 1e-6
@@ -241,11 +258,20 @@ class SolverSettings:
             "dense_tolerance",
             "correction_tolerance",
             "progress_tolerance",
+            "interior_trigger",
         )
         for name in positive:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise InputError(f"{name} must be a finite number > 0, got {value!r}")
+        if (
+            isinstance(self.interior_steps, bool)
+            or not isinstance(self.interior_steps, int)
+            or self.interior_steps < 1
+        ):
+            raise InputError(
+                f"interior_steps must be a positive integer, got {self.interior_steps!r}"
+            )
         if (
             isinstance(self.progress_window, bool)
             or not isinstance(self.progress_window, int)

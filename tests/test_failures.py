@@ -355,7 +355,9 @@ def test_fallback_back_end_rescues_a_failing_one(seed_task, monkeypatch):
     result = loadcap.solve(seed_task)
     assert result.status == "converged", result.message
     assert result.payload_kg == pytest.approx(86.3, rel=0.01)
-    assert all("clarabel failed" in h["lp_status"] for h in result.history)
+    assert all(
+        "clarabel failed" in h["lp_status"] for h in result.history if h["phase"] != "interior"
+    )
 
 
 def test_lp_failure_while_restoring_is_not_called_infeasible(seed_task, monkeypatch):

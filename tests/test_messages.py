@@ -104,8 +104,12 @@ def test_a_result_keeps_few_iterate_torques():
 
 
 def test_a_real_result_file_keeps_few_torques(tmp_path):
-    result = solve(load_task(SEED), nodes=20, max_iterations=40, simulate=False)
-    assert len(result.iterates) > ITERATE_TORQUES  # the seed task accepts ~25 LPs at 20 nodes
+    # pure successive LP (no interior-point phase, one grid): the seed task accepts ~25 LPs
+    result = solve(
+        load_task(SEED), nodes=20, max_iterations=40, simulate=False, interior_point=False,
+        grid_continuation=False,
+    )
+    assert len(result.iterates) > ITERATE_TORQUES
     assert all("payload_kg" in d and "iteration" in d for d in result.iterates)
     with_tau = [d for d in result.iterates if "tau" in d]
     assert len(with_tau) == min(ITERATE_TORQUES, len(result.iterates))
