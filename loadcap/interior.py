@@ -61,6 +61,9 @@ LINEAR_SHIFT = 1e-7
 #: seed task (86 kg) and a near-critical UR10 transfer (1 kg), where 1e-6 relative to the
 #: payload stalls the second and 1e-3 relative the first
 MU0 = 1e-3
+#: the barrier parameter falls tenfold each time its problem is solved (a larger cut, as
+#: IPOPT's mu^1.5, stalled a UR5 transfer: the next barrier problem was too far away)
+MU_FACTOR = 0.1
 #: fraction to the boundary
 TAU = 0.995
 
@@ -262,7 +265,7 @@ class InteriorPoint:
                 ending = "singular"
                 break
             dx, y_new, delta = solved
-            alpha, d_new, s_new = self._line_search(d, dx, s, mu, J, grad_f)
+            alpha, d_new, s_new = self._line_search(d, dx, s, mu, J, grad_f, sigma)
             if alpha == 0.0:
                 ending = "no acceptable step"
                 break
@@ -291,7 +294,7 @@ class InteriorPoint:
                 if mu <= floor:
                     ending = "converged"
                     break
-                mu = max(floor, min(0.2 * mu, mu**1.5 / scale_m**0.5))
+                mu = max(floor, MU_FACTOR * mu)
             delta = max(1e-8, delta / 3.0)
         traj, m = self.trajectory_of(d)
         return InteriorOutcome(traj, m, len(trace), ending, trace)
@@ -308,7 +311,8 @@ class InteriorPoint:
                 [[W + reg, self.A.T], [self.A, -1e-12 * sp.identity(n_eq)]], format="csc"
             )
             try:
-                sol = spla.splu(K, permc_spec="COLAMD").solve(np.concatenate([rhs_x, rhs_y]))
+                lu = spla.splu(K, permc_spec="COLAMD")
+                sol = lu.solve(np.concatenate([rhs_x, rhs_y]))
             except RuntimeError:
                 delta = max(10.0 * delta, 1e-6)
                 continue
@@ -317,18 +321,28 @@ class InteriorPoint:
                 continue
             dx = sol[:N]
             if grad_phi @ dx < 0 or np.max(np.abs(dx)) == 0.0:
+                self._lu = lu
                 return dx, sol[N:], delta
             delta = max(10.0 * delta, 1e-6)
         return None
 
-    def _line_search(self, d, dx, s, mu, J, grad_f):
-        """Backtracking on the barrier merit with every slack kept positive."""
+    def _line_search(self, d, dx, s, mu, J, grad_f, sigma=None):
+        """Backtracking on the barrier merit with every slack kept positive; when the
+        first trial fails, one second-order correction (the slacks' curvature error at the
+        trial, fed back through the same factorisation) is tried first."""
         Jdx = J @ dx
         # linearised fraction to the boundary, then check the true slacks
         alpha = _fraction_to_boundary(s, -Jdx)
         self.last_fraction = alpha
         phi0 = float(grad_f @ d - mu * np.sum(np.log(s)))
         slope = float(grad_f @ dx + mu * np.sum(Jdx / s))
+        if sigma is not None:
+            corrected = self._second_order_correction(d, dx, s, mu, J, grad_f, sigma, alpha)
+            if corrected is not None:
+                d_new, s_new, phi = corrected
+                if phi <= phi0 + 1e-4 * alpha * slope:
+                    self.corrections = getattr(self, "corrections", 0) + 1
+                    return alpha, d_new, s_new
         for _ in range(20):
             d_new = d + alpha * dx
             s_new = self.slacks(d_new)
@@ -338,6 +352,24 @@ class InteriorPoint:
                     return alpha, d_new, s_new
             alpha *= 0.5
         return 0.0, d, s
+
+    def _second_order_correction(self, d, dx, s, mu, J, grad_f, sigma, alpha):
+        """``alpha dx`` plus the correction that brings the true slacks at the trial back to
+        their linear prediction: ``(H + J^T Sigma J) c = -J^T Sigma e``, ``A c = 0``, with
+        ``e`` the prediction minus the true slacks; None when it does not apply."""
+        trial = d + alpha * dx
+        s_trial = self.slacks(trial)
+        predicted = s - alpha * (J @ dx)
+        if np.all(s_trial > 1e-3 * (1.0 - TAU) * s):
+            return None  # the plain step keeps the slacks: no correction needed
+        e = predicted - s_trial
+        rhs = np.concatenate([-(J.T @ (sigma * e)), np.zeros(self.A.shape[0])])
+        correction = self._lu.solve(rhs)[: d.size]
+        d_new = trial + correction
+        s_new = self.slacks(d_new)
+        if not np.all(s_new > 1e-3 * (1.0 - TAU) * s):
+            return None
+        return d_new, s_new, float(grad_f @ d_new - mu * np.sum(np.log(s_new)))
 
 
 def _fraction_to_boundary(x: np.ndarray, dx: np.ndarray) -> float:
