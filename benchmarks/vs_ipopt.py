@@ -68,6 +68,9 @@ import loadcap  # noqa: E402
 LOADCAP = ROOT / ".venv" / "bin" / "loadcap"
 #: relative payload difference below which the two formulations count as the same answer
 SAME_ANSWER = 1e-6
+#: IPOPT on loadcap's refined grid only up to this many nodes (a 7-DOF NLP on 397 nodes
+#: with midpoints did not finish within 12 minutes here: the symbolic exact Hessian)
+FINAL_GRID_MAX_NODES = 200
 #: a loadcap run longer than this is stopped (SIGTERM: it writes its best iterate), s
 LOADCAP_TIMEOUT_S = 600.0
 PANDA_LOCKED = {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}
@@ -275,6 +278,8 @@ def final_grid_row(task: loadcap.Task, held: bool, row: dict) -> dict:
     nodes = row.get("lc_nodes")
     if nodes is None or nodes == task.settings.nodes:
         return {}
+    if nodes > FINAL_GRID_MAX_NODES:
+        return {"final_skipped": nodes}
     res = solve_ipopt(task, Formulation(held_ends=held), nodes=nodes)
     return _ipopt_fields("final", res)
 
@@ -286,6 +291,8 @@ def ratios(row: dict) -> dict:
         return a / b
 
     reference = row["final_payload"] if "final_payload" in row else row.get("mid_payload")
+    if "final_skipped" in row:
+        reference = math.nan  # no IPOPT answer on loadcap's grid: no like-for-like ratio
     return {
         "payload_ratio": div(row.get("lc_payload"), reference),
         "time_ratio": div(row.get("lc_wall"), row.get("nodes_wall")),
@@ -352,6 +359,8 @@ def _wall(prefix: str) -> Callable[[dict], str]:
 
 
 def _final_payload(row: dict) -> str:
+    if "final_skipped" in row:
+        return f"not solved ({row['final_skipped']} nodes > {FINAL_GRID_MAX_NODES})"
     if "final_raw_payload" not in row:
         return "-"
     return _ipopt_payload("final")(row) + f" ({row['lc_nodes']} nodes)"
