@@ -130,7 +130,7 @@ def test_ur10_fast_transfer_phase_converges_superlinearly():
             "duration_s": 0.75,
         },
     }
-    task = loadcap.task_from_dict(data).with_settings(nodes=50)
+    task = loadcap.task_from_dict(data)  # 100 nodes (at 50 the motion is infeasible)
     result = loadcap.solve(task)
     assert result.status == "converged", result.message
     interior = [h for h in result.history if h["phase"] == "interior"]

@@ -200,9 +200,18 @@ def test_history_is_monotone_in_accepted_payload(seed_results):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["ur5", "panda"])
 def test_shipped_tasks_converge_from_the_default_start(name):
-    """UR5 and Panda need ~200-230 LPs (minutes): behind the slow marker."""
+    """Held ends (the default): both tasks are capped by holding the payload still at an
+    end, which the answer reaches exactly; classic ends: the motion caps them, at more than
+    twice the starting trajectory's payload (~100-170 subproblems: behind the slow marker)."""
     task = loadcap.load_task(ROOT / "robots" / f"{name}.toml")
     result = loadcap.solve(task)
     assert result.status == "converged", result.message
-    assert result.payload_kg > 2 * result.payload_before_kg > 0
+    held = result.holding
+    static = min(held["start"]["payload_kg"], held["goal"]["payload_kg"])
+    assert held["limited_by"].startswith("holding")
+    assert result.payload_kg == pytest.approx(static, rel=1e-6)
     assert result.verification["node_use_max"] <= 1 + 1e-6
+    classic = loadcap.solve(task, ends="free")
+    assert classic.status == "converged", classic.message
+    assert classic.payload_kg > 2 * classic.payload_before_kg > 0
+    assert classic.verification["node_use_max"] <= 1 + 1e-6
