@@ -32,7 +32,8 @@ per degree of freedom, angles for continuous joints; non-finite numbers are ``nu
 ``timing_s``              seconds: ``linearisation``, ``assembly``, ``lp``, ``evaluation``,
                           ``loop`` (the whole iteration), ``verification``, ``total``, and
                           ``duration_search`` when an infeasible run searched the shortest
-                          feasible duration
+                          feasible duration, ``interior`` (the interior-point phase) and
+                          ``second_order`` (the experimental EQP steps) when they ran
 ``task``                  the task, as :meth:`loadcap.task.Task.to_dict` gives it
 ``joint_names``, ``version``
 """
