@@ -238,14 +238,7 @@ class SolverSettings:
                 raise InputError(
                     f"{name} must be a finite number > 1 (the seed's W > 1), got {value!r}"
                 )
-        if (
-            isinstance(self.max_iterations, bool)
-            or not isinstance(self.max_iterations, int)
-            or self.max_iterations < 1
-        ):
-            raise InputError(
-                f"max_iterations must be a positive integer, got {self.max_iterations!r}"
-            )
+        self._check_integer("max_iterations", 1, "a positive integer")
         if not (isinstance(self.time_limit_s, (int, float)) and self.time_limit_s > 0):
             raise InputError(f"time_limit_s must be > 0 s, got {self.time_limit_s!r}")
         positive = (
@@ -264,33 +257,13 @@ class SolverSettings:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise InputError(f"{name} must be a finite number > 0, got {value!r}")
-        if (
-            isinstance(self.interior_steps, bool)
-            or not isinstance(self.interior_steps, int)
-            or self.interior_steps < 1
-        ):
-            raise InputError(
-                f"interior_steps must be a positive integer, got {self.interior_steps!r}"
-            )
-        if (
-            isinstance(self.progress_window, bool)
-            or not isinstance(self.progress_window, int)
-            or self.progress_window < 0
-        ):
-            raise InputError(
-                f"progress_window must be a non-negative integer (0: off), got "
-                f"{self.progress_window!r}"
-            )
+        self._check_integer("interior_steps", 1, "a positive integer")
+        self._check_integer("progress_window", 0, "a non-negative integer (0: off)")
         if not self.min_trust_radius <= self.initial_trust_radius <= self.max_trust_radius:
             raise InputError("trust radii must satisfy min <= initial <= max")
         if not 0 < self.accept_ratio < self.shrink_ratio < self.grow_ratio < 1:
             raise InputError("ratios must satisfy 0 < accept_ratio < shrink_ratio < grow_ratio < 1")
-        if (
-            isinstance(self.dense_factor, bool)
-            or not isinstance(self.dense_factor, int)
-            or self.dense_factor < 1
-        ):
-            raise InputError(f"dense_factor must be a positive integer, got {self.dense_factor!r}")
+        self._check_integer("dense_factor", 1, "a positive integer")
         self._validate_grids()
         if not isinstance(self.lp_solver, str) or not self.lp_solver:
             raise InputError(f"lp_solver must be a back-end name, got {self.lp_solver!r}")
@@ -330,6 +303,12 @@ class SolverSettings:
             raise InputError(
                 f"coarse_improvement_tolerance must be a number in (0, 1), got {tol!r}"
             )
+
+    def _check_integer(self, name: str, minimum: int, words: str) -> None:
+        """Raise :class:`InputError` unless setting ``name`` is an integer >= ``minimum``."""
+        value = getattr(self, name)
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+            raise InputError(f"{name} must be {words}, got {value!r}")
 
     def replace(self, **overrides) -> SolverSettings:
         """A copy with some settings changed (unknown names are an :class:`InputError`)."""
