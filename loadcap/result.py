@@ -247,6 +247,20 @@ class PayloadResult:
         return cls.from_dict(data)
 
     # ------------------------------------------------------------------ text
+    def iterations_text(self) -> str:
+        """``'18 subproblems (17 LPs, 1 interior-point phase)'``, or ``'31 LPs'``."""
+        phases = [h.get("phase") for h in self.history]
+        interior = phases.count("interior")
+        second = phases.count("second-order")
+        if not interior and not second:
+            return f"{self.iterations} LPs"
+        parts = [f"{len(phases) - interior - second} LPs"]
+        if interior:
+            parts.append(f"{interior} interior-point phase{'s' if interior > 1 else ''}")
+        if second:
+            parts.append(f"{second} second-order steps")
+        return f"{self.iterations} subproblems ({', '.join(parts)})"
+
     def holding_lines(self) -> list[str]:
         """The summary's lines on holding the payload at rest at the ends."""
         held = self.holding or {}
@@ -304,7 +318,7 @@ class PayloadResult:
             f"status:          {self.status} ({self.message})",
             f"payload:         {self.payload_kg:.4f} kg",
             f"before optimisation (starting trajectory): {self.payload_before_kg:.4f} kg",
-            f"iterations:      {self.iterations} LPs",
+            f"iterations:      {self.iterations_text()}",
         ]
         lines += self.holding_lines()
         lines += self.grid_lines()
