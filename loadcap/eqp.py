@@ -81,9 +81,6 @@ class ActiveSet:
             np.setdiff1d(np.union1d(self.lower, other.lower), np.union1d(self.upper, other.upper)),
         )
 
-    def key(self) -> tuple:
-        return (tuple(self.rows.tolist()), tuple(self.upper.tolist()), tuple(self.lower.tolist()))
-
 
 def find_active(problem, d: np.ndarray, tolerance: float = ACTIVE_TOLERANCE) -> ActiveSet:
     """The rows and bounds of ``problem`` (an EQP system from :func:`build_eqp`) that ``d``

@@ -264,8 +264,8 @@ class InteriorPoint:
             if solved is None:
                 ending = "singular"
                 break
-            dx, y_new, delta = solved
-            alpha, d_new, s_new = self._line_search(d, dx, s, mu, J, grad_f, sigma)
+            dx, y_new, delta, lu = solved
+            alpha, fraction, d_new, s_new = self._line_search(d, dx, s, mu, J, grad_f, sigma, lu)
             if alpha == 0.0:
                 ending = "no acceptable step"
                 break
@@ -286,7 +286,7 @@ class InteriorPoint:
                     "alpha": alpha,
                     "delta": delta,
                     "kkt": kkt,
-                    "fraction": self.last_fraction,
+                    "fraction": fraction,
                     "time_s": time.perf_counter() - clock,
                 }
             )
@@ -301,7 +301,7 @@ class InteriorPoint:
 
     def _newton(self, W, rhs_x, rhs_y, delta, grad_f, J, s, mu, scale_m):
         """Solve the reduced KKT system; grow ``delta`` until the step descends the barrier
-        merit.  Returns ``(dx, y, delta)`` or None."""
+        merit.  Returns ``(dx, y, delta, factorisation)`` or None."""
         N = W.shape[0]
         n_eq = self.A.shape[0]
         grad_phi = grad_f + J.T @ (mu / s)
@@ -321,39 +321,36 @@ class InteriorPoint:
                 continue
             dx = sol[:N]
             if grad_phi @ dx < 0 or np.max(np.abs(dx)) == 0.0:
-                self._lu = lu
-                return dx, sol[N:], delta
+                return dx, sol[N:], delta, lu
             delta = max(10.0 * delta, 1e-6)
         return None
 
-    def _line_search(self, d, dx, s, mu, J, grad_f, sigma=None):
+    def _line_search(self, d, dx, s, mu, J, grad_f, sigma, lu):
         """Backtracking on the barrier merit with every slack kept positive; when the
         first trial fails, one second-order correction (the slacks' curvature error at the
-        trial, fed back through the same factorisation) is tried first."""
+        trial, fed back through the same factorisation ``lu``) is tried first.  Returns
+        ``(alpha, linearised fraction to the boundary, d, s)`` (``alpha = 0``: no step)."""
         Jdx = J @ dx
         # linearised fraction to the boundary, then check the true slacks
-        alpha = _fraction_to_boundary(s, -Jdx)
-        self.last_fraction = alpha
+        alpha = fraction = _fraction_to_boundary(s, -Jdx)
         phi0 = float(grad_f @ d - mu * np.sum(np.log(s)))
         slope = float(grad_f @ dx + mu * np.sum(Jdx / s))
-        if sigma is not None:
-            corrected = self._second_order_correction(d, dx, s, mu, J, grad_f, sigma, alpha)
-            if corrected is not None:
-                d_new, s_new, phi = corrected
-                if phi <= phi0 + 1e-4 * alpha * slope:
-                    self.corrections = getattr(self, "corrections", 0) + 1
-                    return alpha, d_new, s_new
+        corrected = self._second_order_correction(d, dx, s, mu, J, grad_f, sigma, alpha, lu)
+        if corrected is not None:
+            d_new, s_new, phi = corrected
+            if phi <= phi0 + 1e-4 * alpha * slope:
+                return alpha, fraction, d_new, s_new
         for _ in range(20):
             d_new = d + alpha * dx
             s_new = self.slacks(d_new)
             if np.all(s_new > 1e-3 * (1.0 - TAU) * s):
                 phi = float(grad_f @ d_new - mu * np.sum(np.log(s_new)))
                 if phi <= phi0 + 1e-4 * alpha * slope:
-                    return alpha, d_new, s_new
+                    return alpha, fraction, d_new, s_new
             alpha *= 0.5
-        return 0.0, d, s
+        return 0.0, fraction, d, s
 
-    def _second_order_correction(self, d, dx, s, mu, J, grad_f, sigma, alpha):
+    def _second_order_correction(self, d, dx, s, mu, J, grad_f, sigma, alpha, lu):
         """``alpha dx`` plus the correction that brings the true slacks at the trial back to
         their linear prediction: ``(H + J^T Sigma J) c = -J^T Sigma e``, ``A c = 0``, with
         ``e`` the prediction minus the true slacks; None when it does not apply."""
@@ -364,7 +361,7 @@ class InteriorPoint:
             return None  # the plain step keeps the slacks: no correction needed
         e = predicted - s_trial
         rhs = np.concatenate([-(J.T @ (sigma * e)), np.zeros(self.A.shape[0])])
-        correction = self._lu.solve(rhs)[: d.size]
+        correction = lu.solve(rhs)[: d.size]
         d_new = trial + correction
         s_new = self.slacks(d_new)
         if not np.all(s_new > 1e-3 * (1.0 - TAU) * s):
