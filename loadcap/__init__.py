@@ -41,6 +41,7 @@ if TYPE_CHECKING:  # the names for type checkers and editors; at run time __geta
     from .robot import JointLimits, Robot, load_robot
     from .settings import SolverSettings
     from .solve import solve
+    from .static import StaticPayloads, static_map, static_payload
     from .sweeps import (
         SweepTable,
         shortest_duration,
@@ -76,6 +77,9 @@ _EXPORTS: dict[str, str] = {
     "load_robot": "robot",
     "SolverSettings": "settings",
     "solve": "solve",
+    "StaticPayloads": "static",
+    "static_map": "static",
+    "static_payload": "static",
     "SweepTable": "sweeps",
     "shortest_duration": "sweeps",
     "sweep_com_offset": "sweeps",
@@ -105,6 +109,7 @@ _SUBMODULES = frozenset(
         "robot",
         "settings",
         "solve",
+        "static",
         "sweeps",
         "task",
         "trajectory",
@@ -130,6 +135,7 @@ __all__ = [
     "Robot",
     "SolverError",
     "SolverSettings",
+    "StaticPayloads",
     "SweepTable",
     "Task",
     "Trajectory",
@@ -145,6 +151,8 @@ __all__ = [
     "shortest_duration",
     "shortest_feasible_duration",
     "solve",
+    "static_map",
+    "static_payload",
     "sweep_com_offset",
     "sweep_duration",
     "sweep_goals",

@@ -927,6 +927,161 @@ def cmd_sweep(args) -> int:
 
 
 # --------------------------------------------------------------------------------------
+# loadcap static
+# --------------------------------------------------------------------------------------
+
+
+def read_poses(path: str, robot) -> np.ndarray:
+    """Poses of a text file, one a line: joint values in degrees (m for prismatic joints),
+    comma- or space-separated; ``#`` starts a comment; a first line of names is skipped."""
+    import numpy as np
+
+    file = Path(path)
+    if not file.is_file():
+        raise InputError(f"--poses-deg: file {path!r} does not exist")
+    rotary = np.array([kind != "prismatic" for kind in robot.joint_kinds])
+    poses = []
+    for number, line in enumerate(file.read_text().splitlines(), start=1):
+        text = line.split("#", 1)[0].replace(",", " ").split()
+        if not text:
+            continue
+        if not poses and not _is_number(text[0]):
+            continue  # a header of joint names
+        where = f"--poses-deg {path}, line {number}"
+        values = _per_joint(parse_vector(",".join(text), where), robot, where)
+        poses.append(np.where(rotary, np.radians(values), values))
+    if not poses:
+        raise InputError(f"--poses-deg: {path!r} holds no pose (one line of joint values a pose)")
+    return np.array(poses)
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _static_inputs(args):
+    """What ``loadcap static`` holds: the task (or robot), the robot with the payload frame
+    asked for, and the poses (rad; None for a grid or the task's start and goal)."""
+    import numpy as np
+
+    from .robot import load_robot
+    from .task import load_task
+
+    given = [
+        option
+        for option, value in (
+            ("--pose-deg/--pose-rad", args.pose_deg or args.pose_rad),
+            ("--poses-deg", args.poses_deg),
+            ("--grid", args.grid),
+        )
+        if value
+    ]
+    if len(given) > 1:
+        raise InputError(f"give one of {', '.join(given)}, not several")
+    if args.task is not None:
+        if args.robot is not None or args.urdf is not None or args.lock:
+            raise InputError(
+                f"give either a task file ({args.task}) or --robot/--urdf/--lock, not both"
+            )
+        _not_a_urdf(args.task, "show")
+        source = load_task(args.task)
+        robot = source.robot
+        locks = robot.locked_joints or None
+    elif args.robot is None and args.urdf is None:
+        raise InputError("static needs a task file, or --robot NAME / --urdf FILE")
+    else:
+        origin = args.robot if args.robot is not None else _urdf_source(args.urdf)
+        locks = parse_locks(args.lock) or None
+        source = robot = load_robot(origin, args.frame, locks)
+    if args.frame is not None and args.frame != robot.payload_frame:
+        robot = load_robot(robot.source, args.frame, locks)  # the frame's name checked here
+    if not (given or args.task):
+        raise InputError("give poses (--pose-deg, --poses-deg FILE) or a grid (--grid x=...)")
+    rotary = np.array([kind != "prismatic" for kind in robot.joint_kinds])
+    poses = None
+    if args.pose_deg or args.pose_rad:
+        deg = [
+            _per_joint(parse_vector(t, "--pose-deg"), robot, "--pose-deg")
+            for t in args.pose_deg or ()
+        ]
+        rad = [
+            _per_joint(parse_vector(t, "--pose-rad"), robot, "--pose-rad")
+            for t in args.pose_rad or ()
+        ]
+        poses = np.array([np.where(rotary, np.radians(v), v) for v in deg] + rad)
+    elif args.poses_deg:
+        poses = read_poses(args.poses_deg, robot)
+    return source, robot, poses
+
+
+def parse_static_grid(items: Sequence[str]) -> dict:
+    """``["x=0.3:0.6:7", "z=0:1:11"]`` -> ``{"x": [...], "z": [...]}`` (m, Cartesian only)."""
+    grid: dict = {}
+    for item in items:
+        name, sep, spec = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise InputError(f"--grid: expected x|y|z=FROM:TO:STEPS (m), got {item!r}")
+        if name not in ("x", "y", "z"):
+            raise InputError(
+                f"--grid: {name!r} is not x, y or z (a Cartesian target of the payload frame, "
+                "m); for joint poses use --pose-deg or --poses-deg FILE"
+            )
+        if name in grid:
+            raise InputError(f"--grid: {name!r} is given twice")
+        low, high, steps = parse_range(spec, f"--grid {name}")
+        grid[name] = _values(low, high, steps, f"--grid {name}")
+    return grid
+
+
+def cmd_static(args) -> int:
+    from .static import static_map, static_payload
+
+    if args.out is not None:
+        _check_out_path(args.out)
+    _check_plot_dir(args.plot, "--plot")
+    source, robot, poses = _static_inputs(args)
+    frame = args.frame
+    if source is not robot and not hasattr(source, "robot"):
+        source, frame = robot, None  # a robot reloaded with the frame asked for
+    if args.grid:
+        seed = None
+        if args.seed_deg is not None:
+            import numpy as np
+
+            rotary = np.array([kind != "prismatic" for kind in robot.joint_kinds])
+            values = _per_joint(parse_vector(args.seed_deg, "--seed-deg"), robot, "--seed-deg")
+            seed = np.where(rotary, np.radians(values), values)
+        found = static_map(source, parse_static_grid(args.grid), frame=frame, seed=seed)
+    else:
+        found = static_payload(source, poses, frame=frame)
+    if not args.quiet:
+        print(found.to_text())
+    print(found.summary(), flush=True)
+    if args.out is not None:
+        try:
+            found.to_csv(args.out)
+        except OSError as exc:
+            raise InputError(f"--out: cannot write {args.out!r}: {exc.strerror}") from None
+        if not args.quiet:
+            _err(f"table written to {args.out}")
+    if args.plot is not None:
+        try:
+            paths = found.plot(args.plot)
+        except ImportError as exc:
+            _err(f"loadcap: plotting is not available ({exc}); no figures written")
+            return EXIT_NOT_SUCCESS
+        if not args.quiet:
+            _err(f"figures written: {', '.join(str(p) for p in paths)}")
+    held = all(s in ("held", "unbounded") for s in found.status)
+    return EXIT_OK if held else EXIT_NOT_SUCCESS
+
+
+# --------------------------------------------------------------------------------------
 # the parser
 # --------------------------------------------------------------------------------------
 
@@ -1149,6 +1304,41 @@ def build_parser() -> argparse.ArgumentParser:
     )
     k.add_argument("--duration", type=float, metavar="S", help="motion time, s (the task's)")
     p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser(
+        "static",
+        help="static payload: the largest mass held still at poses or over a Cartesian grid",
+        description="The largest payload the arm holds at rest (closed form, exact) at each "
+        "pose, with the joint that limits it: the task's start and goal, --pose-deg, a file "
+        "of poses, or a grid of Cartesian targets of the payload frame reached by inverse "
+        "kinematics (a workspace map). Exit 1 when some pose is unreachable, out of range "
+        "or cannot hold even zero payload (its row says which).",
+        allow_abbrev=False,
+    )
+    p.add_argument("task", nargs="?", metavar="TASK.toml", help="task file (robot, actuators)")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--robot", metavar="NAME", help="example-robot-data name (box limits)")
+    src.add_argument("--urdf", metavar="FILE", help="URDF file (box limits)")
+    p.add_argument("--frame", metavar="NAME", help="payload frame")
+    p.add_argument(
+        "--lock", action="append", metavar="NAME=VALUE", help="lock a joint (rad or m); repeatable"
+    )
+    w = p.add_argument_group("poses (default: the task's start and goal)")
+    w.add_argument("--pose-deg", action="append", metavar="V,...", help="a pose, deg; repeatable")
+    w.add_argument("--pose-rad", action="append", metavar="V,...", help="a pose, rad; repeatable")
+    w.add_argument("--poses-deg", metavar="FILE", help="poses, one a line, deg (m if prismatic)")
+    w.add_argument(
+        "--grid",
+        action="append",
+        metavar="AXIS=FROM:TO:STEPS",
+        help="a Cartesian axis of targets, x, y or z (m, world frame); repeatable",
+    )
+    w.add_argument("--seed-deg", metavar="V,...", help="first IK seed, deg (default: the goal)")
+    o = p.add_argument_group("output")
+    o.add_argument("--out", metavar="FILE.csv", help="write the table as CSV")
+    o.add_argument("--plot", metavar="DIR", help="write the figure (PNG) into DIR")
+    o.add_argument("--quiet", action="store_true", help="only the summary line on stdout")
+    p.set_defaults(func=cmd_static)
     return parser
 
 

@@ -72,6 +72,10 @@ PUBLIC = {
     "sweep_duration",
     "sweep_goals",
     "task_from_dict",
+    # added since: the static payload (issue 12)
+    "StaticPayloads",
+    "static_map",
+    "static_payload",
 }
 
 REPORT = """
@@ -126,6 +130,7 @@ assert {expect!r} in out.getvalue(), out.getvalue()
         (["solve", "--help"], "--max-iterations"),
         (["plot", "--help"], "RESULT.json"),
         (["sweep", "goals", "--help"], "--grid"),
+        (["static", "--help"], "--poses-deg"),
     ],
 )
 def test_cli_help_imports_nothing_heavy(argv, expect):
