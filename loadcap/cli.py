@@ -576,6 +576,7 @@ def cmd_solve(args) -> int:
 
     _check_out_path(args.out)
     _check_plot_dir(args.plot, "--plot")
+    _check_view_path(args.view, "--view")
     task = task_of(args)
     tolerance = task.settings.violation_tolerance
     records: list = []
@@ -614,6 +615,8 @@ def cmd_solve(args) -> int:
         _err(f"result written to {args.out}")
     if args.plot is not None:
         plot(result, args.plot, ("png",))
+    if args.view is not None:
+        view(result, args.view)
     return EXIT_OK if result.success else EXIT_NOT_SUCCESS
 
 
@@ -624,6 +627,38 @@ def cmd_plot(args) -> int:
     result = PayloadResult.from_json(args.result)
     formats = ("png", "svg") if args.svg else ("png",)
     return EXIT_OK if plot(result, args.out, formats) else EXIT_NOT_SUCCESS
+
+
+def _check_view_path(path: str | None, option: str) -> None:
+    if path is None:
+        return
+    if Path(path).is_dir():
+        raise InputError(f"{option}: {path!r} is a directory; give a file name (motion.html)")
+    parent = Path(path).parent if str(Path(path).parent) else Path(".")
+    if not parent.is_dir():
+        raise InputError(f"{option}: directory {str(parent)!r} does not exist")
+
+
+def view(result, path: str, meshes: bool = True) -> None:
+    """Write the motion page of ``result`` (:func:`loadcap.view.write_html`); its warnings
+    (missing meshes) as one line each on stderr."""
+    import warnings
+
+    from .view import write_html
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        write_html(result, path, meshes=meshes)
+    for w in caught:
+        _err(f"loadcap: warning: {_one_line(w.message)}")
+
+
+def cmd_view(args) -> int:
+    from .view import read_result
+
+    _check_view_path(args.html, "--html")
+    view(read_result(args.result), args.html, meshes=not args.shapes)
+    return EXIT_OK
 
 
 def cmd_robots(args) -> int:
@@ -1170,6 +1205,9 @@ def build_parser() -> argparse.ArgumentParser:
     o = p.add_argument_group("output")
     o.add_argument("--out", metavar="FILE", help="write the result as JSON (also on Ctrl-C)")
     o.add_argument("--plot", metavar="DIR", help="write figures (PNG) into DIR")
+    o.add_argument(
+        "--view", metavar="FILE", help="write the 3-D animation of the motion (one HTML file)"
+    )
     o.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(func=cmd_solve)
 
@@ -1180,6 +1218,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, metavar="DIR", help="directory of the figures")
     p.add_argument("--svg", action="store_true", help="SVG as well as PNG")
     p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser(
+        "view",
+        help="3-D animation of a result file (one self-contained HTML file)",
+        description="Write one HTML file that animates the result's motion in 3-D and opens "
+        "offline in any browser: the robot's meshes (simple shapes where its URDF has none), "
+        "the payload, the path, play/pause, a time slider, the limit use of each joint, the "
+        "trajectory before or after optimisation.",
+        allow_abbrev=False,
+    )
+    p.add_argument("result", metavar="RESULT.json")
+    p.add_argument("--html", required=True, metavar="FILE", help="the HTML file to write")
+    p.add_argument(
+        "--shapes", action="store_true", help="simple shapes instead of the URDF's meshes"
+    )
+    p.set_defaults(func=cmd_view)
 
     p = sub.add_parser(
         "robots",
