@@ -3,9 +3,10 @@
 //   ?t=0.3        show the node nearest to 0.3 s      ?frame=12   show node 12
 //   ?traj=before  the starting trajectory             ?play=1     start playing
 //   ?speed=0.25   playback speed (x real time)        ?loop=0     stop at the end
+//   ?pane=640x480 a 3-D pane of that size (CSS px) whatever the window
 // State for a headless browser: <body data-state="ready" data-frame data-time
-// data-trajectory data-frames-shown data-errors>; errors are also shown in #loadcap-errors
-// and the title (see the first script of the page).
+// data-trajectory data-frames-shown data-errors data-rendered data-payload-screen="x,y">;
+// errors are also shown in #loadcap-errors and the title (see the first script of the page).
 (function () {
   "use strict";
   const report = window.loadcapReport;
@@ -13,7 +14,22 @@
   const THREE = MeshCat.THREE;
   const params = new URLSearchParams(window.location.search);
   const body = document.body;
-  const viewer = new MeshCat.Viewer(document.getElementById("loadcap-pane"));
+  const pane = document.getElementById("loadcap-pane");
+  const fixed = /^(\d+)x(\d+)$/.exec(params.get("pane") || "");
+  if (fixed) {
+    // a pane of a set size (CSS px), the same whatever the window: for screenshots
+    pane.style.right = "auto";
+    pane.style.bottom = "auto";
+    pane.style.width = fixed[1] + "px";
+    pane.style.height = fixed[2] + "px";
+  }
+  const viewer = new MeshCat.Viewer(pane);
+  // MeshCat sizes its canvas to the window's height; loadcap's pane is the page's right part
+  const setPaneSize = viewer.set_3d_pane_size.bind(viewer);
+  viewer.set_3d_pane_size = function (w, h) {
+    setPaneSize(w === undefined ? pane.offsetWidth : w, h === undefined ? pane.offsetHeight : h);
+  };
+  viewer.set_3d_pane_size();
   const ROBOT = ["loadcap", "robot"];
 
   function bytesOf(base64) {
@@ -267,7 +283,27 @@
     requestAnimationFrame(tick);
   }
 
+  function recordScreen() {
+    // where the payload frame is on the screen (CSS px of the page), for a headless check
+    // that the pixels change where the robot moves
+    // (MeshCat turns its whole scene to three.js's y-up: ask the payload's node where it is)
+    const v = new THREE.Vector3();
+    viewer.scene.updateMatrixWorld(true);
+    viewer.scene_tree.find(["loadcap", "payload"]).object.getWorldPosition(v);
+    v.project(viewer.camera);
+    const box = viewer.renderer.domElement.getBoundingClientRect();
+    const x = box.left + ((v.x + 1) / 2) * box.width;
+    const y = box.top + ((1 - v.y) / 2) * box.height;
+    body.dataset.payloadScreen = x.toFixed(1) + "," + y.toFixed(1);
+    body.dataset.rendered = String(state.name + ":" + state.frame);
+  }
+
   function start() {
+    const render = viewer.render.bind(viewer);
+    viewer.render = function () {
+      render();
+      recordScreen();
+    };
     document.getElementById("loadcap-title").textContent = scene.title;
     document.getElementById("loadcap-status").textContent = scene.message;
     buildRobot();
