@@ -6,7 +6,9 @@ Every model expresses itself as the same linear rows, per joint ``i`` and row ``
 
 (:meth:`ActuatorModel.inequalities`), which is what the LP needs at every node.  A row's
 *use* is ``(c_tau tau + c_v qdot) / rhs``: 1 on the limit, above 1 beyond it
-(:meth:`ActuatorModel.usage`).
+(:meth:`ActuatorModel.usage`, :func:`loadcap.limits.row_use`).  The models are the
+point-wise limit families (:class:`loadcap.limits.PointLimit`); friction, armature and the
+limits over the whole motion wrap them in a :class:`loadcap.limits.DriveTrain`.
 
 ``box``
     ``|tau_i| <= effort_i`` and ``|qdot_i| <= velocity_i`` (the URDF's limits).
@@ -26,6 +28,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from .errors import InputError
+from .limits.base import PointLimit, row_use
 from .robot import Robot, require_limits
 
 
@@ -49,7 +52,7 @@ def _positive_vector(values, n: int | None, what: str) -> np.ndarray:
     return arr
 
 
-class ActuatorModel(ABC):
+class ActuatorModel(PointLimit, ABC):
     """Abstract actuator model of an ``n``-joint arm."""
 
     kind: str = ""
@@ -96,10 +99,7 @@ class ActuatorModel(ABC):
 
         1 means on the limit; > 1 beyond it.
         """
-        c_tau, c_v, rhs = self.inequalities()
-        tau = np.asarray(tau, dtype=float)[..., None, :]
-        qdot = np.asarray(qdot, dtype=float)[..., None, :]
-        return ((c_tau * tau + c_v * qdot) / rhs).max(axis=-2)
+        return row_use(*self.inequalities(), tau, qdot).max(axis=-2)
 
     def row_names(self) -> list[str]:
         """A short name per row (same order as :meth:`inequalities`)."""
@@ -275,7 +275,9 @@ def actuators_from_dict(data: Mapping, robot: Robot | None = None) -> ActuatorMo
     data : mapping
         ``model`` (``"box"``, the default, or ``"linear"``) and the model's numbers:
         ``effort``/``velocity`` for ``box``; ``stall_torque``/``no_load_speed`` and
-        optionally ``peak_torque`` for ``linear``.
+        optionally ``peak_torque`` for ``linear``; and optionally the drive-train keys of
+        :mod:`loadcap.limits.drive_train` (friction, armature, torque rate, power, RMS),
+        which make it a :class:`~loadcap.limits.DriveTrain`.
     robot : Robot, optional
         Missing numbers are taken from its URDF limits (effort -> stall torque, velocity ->
         no-load speed), and every vector must have one entry per joint of it.
@@ -290,6 +292,10 @@ def actuators_from_dict(data: Mapping, robot: Robot | None = None) -> ActuatorMo
     """
     if not isinstance(data, Mapping):
         raise InputError(f"actuators: expected a table (mapping), got {type(data).__name__}")
+    from .limits.drive_train import drive_train_from_dict, has_drive_keys
+
+    if has_drive_keys(data):  # friction, armature, rate, power, RMS: a drive train
+        return drive_train_from_dict(data, robot)
     data = dict(data)
     kind = data.pop("model", "box")
     if kind == "box":

@@ -17,6 +17,8 @@ import numpy as np
 
 from .actuators import ActuatorModel
 from .dynamics.pinocchio_ import PinocchioDynamics
+from .limits.base import at_rest
+from .limits.base import row_coefficients as limit_rows
 from .payload import Payload
 from .robot import Robot
 from .trajectory import CheckPoints, Trajectory, check_points
@@ -78,10 +80,7 @@ def row_coefficients(
     actuators: ActuatorModel, tau_robot: np.ndarray, w: np.ndarray, v: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per node, row and joint: use without payload ``g`` and use per kg ``s``, ``(K, r, n)``."""
-    c_tau, c_v, rhs = actuators.inequalities()
-    g = (c_tau[None] * tau_robot[:, None, :] + c_v[None] * v[:, None, :]) / rhs[None]
-    s = c_tau[None] * w[:, None, :] / rhs[None]
-    return g, s
+    return limit_rows(*actuators.inequalities(), tau_robot, w, v)
 
 
 def carried_payload(
@@ -264,9 +263,54 @@ def carried_at(
     if holding is not None and holding[0].size:
         g = np.concatenate([g, holding[0]])
         s = np.concatenate([s, holding[1]])
+    families = getattr(actuators, "trajectory_limits", None)
+    if families:
+        state = drive_state(dynamics, actuators, trajectory, points.t, tau_robot, w, v)
+        g, s = stack_family_rows(g, s, [fam.payload_rows(state) for fam in families])
     limits = dynamics.robot.limits
     speed_excess, range_excess = control_point_excess(
         trajectory, actuators, limits.lower, limits.upper
     )
     ranges = max(range_violation(dynamics.robot, q), range_excess)
     return carried_payload(g, s, ranges, tolerance, speed_excess), tau_robot, w
+
+
+def holding_torques(dynamics: PinocchioDynamics, trajectory: Trajectory):
+    """``((tau_robot, w), (tau_robot, w))`` of holding still at the first and the last node's
+    pose, each ``(n,)``; None for an end that is not at rest."""
+    out = []
+    for k in (0, -1):
+        if not at_rest(trajectory.v[k]):
+            out.append(None)
+            continue
+        zero = np.zeros(trajectory.n)
+        tau_r, w = dynamics.split(trajectory.q[k], zero, zero)
+        out.append((tau_r[0], w[0]))
+    return tuple(out)
+
+
+def drive_state(dynamics, actuators, trajectory, t, tau_robot, w, v, nodes=None):
+    """The :class:`~loadcap.limits.DriveState` of samples ``t`` whose first ``nodes`` (default:
+    the trajectory's) are its nodes, with the holding torques at its ends."""
+    return actuators.state(
+        t,
+        tau_robot,
+        w,
+        v,
+        trajectory.nodes if nodes is None else nodes,
+        holding_torques(dynamics, trajectory),
+    )
+
+
+def stack_family_rows(g: np.ndarray, s: np.ndarray, rows) -> tuple[np.ndarray, np.ndarray]:
+    """The rows ``(X, n)`` of trajectory families appended to ``g, s`` ``(P, r, n)`` as extra
+    "nodes" (row 0 of each; the other rows unused)."""
+    R, n = g.shape[1], g.shape[2]
+    for gf, sf in rows:
+        pad_g = np.full((gf.shape[0], R, n), -np.inf)
+        pad_s = np.zeros((gf.shape[0], R, n))
+        pad_g[:, 0] = gf
+        pad_s[:, 0] = sf
+        g = np.concatenate([g, pad_g])
+        s = np.concatenate([s, pad_s])
+    return g, s

@@ -40,6 +40,7 @@ import numpy as np
 
 from .dynamics.pinocchio_ import PinocchioDynamics
 from .ilp import IterationRecord, PayloadILP
+from .limits.base import row_use
 from .task import MAX_DURATION_S, Task
 from .transcription import Boundary
 
@@ -79,7 +80,7 @@ def boundary_state_problems(task: Task) -> list[str]:
         ("goal", task.goal, task.goal_velocity),
     ):
         tau = dynamics.inverse_dynamics(q, v, np.zeros(task.n), 0.0)
-        use = (c_tau * tau[None, :] + c_v * v[None, :]) / rhs  # (r, n)
+        use = row_use(c_tau, c_v, rhs, tau, v)  # (r, n)
         moving = bool(np.any(v != 0.0))
         for i, joint in enumerate(robot.joint_names):
             unit = "m/s" if robot.joint_kinds[i] == "prismatic" else "rad/s"

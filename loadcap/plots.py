@@ -56,6 +56,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError, LoadcapError
+from .limits.base import row_use
 
 #: Figure names, in the order :func:`plot_result` writes them (file ``<name>.<format>``).
 FIGURES = (
@@ -862,7 +863,7 @@ def _select_joint(ctx: _Context, joint) -> int:
         return ctx.n - 1
     # use of the rows that bound the torque (not the box model's pure speed rows)
     c_tau, c_v, rhs = ctx.actuators.inequalities()
-    rows = (c_tau * fin.tau[:, None, :] + c_v * fin.v[:, None, :]) / rhs  # (K, r, n)
+    rows = row_use(c_tau, c_v, rhs, fin.tau, fin.v)  # (K, r, n)
     rows = np.where(c_tau != 0, rows, -np.inf)
     return int(np.argmax(rows.max(axis=1).mean(axis=0)))
 

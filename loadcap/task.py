@@ -26,6 +26,12 @@ Task file
     model = "linear"                   # or "box" (default: the URDF's limits)
     stall_torque = [500, 1000, 400]    # N m
     no_load_speed = [3, 3, 4]          # rad/s
+    # drive train (loadcap.limits.drive_train), each optional, one value per joint:
+    # viscous_friction = [..]  N m s/rad (or "urdf": <dynamics damping>)
+    # coulomb_friction = [..]  N m (or "urdf": <dynamics friction>)
+    # armature = [..]          kg m^2; or gear_ratio = [..] with rotor_inertia = [..] kg m^2
+    # max_torque_rate = [..]   N m/s;  max_power = [..] W
+    # rms_torque = [..]        N m, with rms_dwell_s = 0.5 (s at rest between repetitions)
 
     [motion]
     start_deg = [0, 30, 30]            # or start_rad
@@ -89,6 +95,8 @@ class Task:
     Attributes
     ----------
     robot : Robot
+        With an actuator armature (a :class:`~loadcap.limits.DriveTrain`), a copy of the
+        robot given whose Pinocchio model carries it (``model.armature``).
     actuators : ActuatorModel
     start, goal : (n,) arrays
         Joint coordinates (rad, m) at the start and the goal.
@@ -99,6 +107,9 @@ class Task:
     payload : Payload
         Shape of the payload (default: a point mass at the payload frame).
     settings : SolverSettings
+        With trajectory-wide limit families (torque rate, power, RMS) in the actuators, the
+        interior-point and second-order phases are turned off (they know the point rows
+        only); the LPs, the closed-form payload and the verification know the families.
     name : str
     description : str
     source : dict
@@ -122,6 +133,15 @@ class Task:
         n = self.robot.nv
         if self.actuators.n != n:
             raise InputError(f"actuators describe {self.actuators.n} joints, the robot has {n}")
+        armature = getattr(self.actuators, "armature", None)
+        if armature is not None and np.any(armature > 0):
+            if not np.array_equal(armature, self.robot.model.armature):
+                self.robot = _with_armature(self.robot, armature)
+        if getattr(self.actuators, "trajectory_limits", None) and (
+            self.settings.interior_point or self.settings.second_order
+        ):
+            # the interior-point and second-order phases know the actuator rows only
+            self.settings = self.settings.replace(interior_point=False, second_order=False)
         self.start = _vector(self.start, n, "start", self.robot)
         self.goal = _vector(self.goal, n, "goal", self.robot)
         zero = np.zeros(n)
@@ -214,6 +234,18 @@ class Task:
             },
             "solver": self.settings.to_dict(),
         }
+
+
+def _with_armature(robot: Robot, armature: np.ndarray) -> Robot:
+    """A copy of ``robot`` whose Pinocchio model carries ``armature`` (kg m^2 per joint);
+    the robot given is left as it was."""
+    import dataclasses
+
+    import pinocchio as pin
+
+    model = pin.Model(robot.model)
+    model.armature[:] = armature
+    return dataclasses.replace(robot, model=model)
 
 
 def _vector(values, n: int, what: str, robot: Robot) -> np.ndarray:

@@ -61,6 +61,7 @@ from qpsolvers import Problem
 from .actuators import ActuatorModel
 from .capacity import speed_only_rows
 from .dynamics.pinocchio_ import Linearisation
+from .limits.base import LPContext, drive_torque_map, row_use
 from .schemes import Scheme, get_scheme
 from .trajectory import CheckPoints, Trajectory, check_points
 
@@ -306,7 +307,7 @@ def actuator_rows(
     R = c_tau.shape[0]
     ct = c_tau / rhs  # (R, n)
     cv = c_v / rhs
-    use = ct[None] * lin.tau[:, None, :] + cv[None] * v[:, None, :]  # (C, R, n)
+    use = row_use(c_tau, c_v, rhs, lin.tau, v)  # (C, R, n)
     row = np.arange(C * R * n).reshape(C, R, n)
     jj = np.arange(n)[None, None, None, :]
     row4 = np.broadcast_to(row[..., None], (C, R, n, n))
@@ -541,6 +542,29 @@ def torque_rows(layout: Layout, lin: Linearisation, points: CheckPoints) -> sp.c
     return sp.csr_matrix((v_all[keep], (r_all[keep], c_all[keep])), shape=(C * n, layout.size))
 
 
+def family_rows(
+    layout: Layout,
+    trajectory: Trajectory,
+    payload_kg: float,
+    lin: Linearisation,
+    actuators: ActuatorModel,
+    points: CheckPoints,
+) -> list[tuple[sp.csr_matrix, np.ndarray]]:
+    """The linearised rows of the actuators' trajectory families (torque rate, power, RMS;
+    :class:`loadcap.limits.TrajectoryLimit`), one ``(G, h)`` per family; none for a plain
+    actuator model."""
+    families = getattr(actuators, "trajectory_limits", None)
+    if not families:
+        return []
+    v = points.states(trajectory)[1]
+    tau_map, v_map = drive_torque_map(layout, lin, points, actuators.viscous)
+    state = actuators.state(points.t, lin.tau - payload_kg * lin.w, lin.w, v, nodes=layout.nodes)
+    lp = LPContext(
+        layout, points, state, payload_kg, tau_map, v_map, layout.restoration, lin, trajectory.a
+    )
+    return [fam.lp_rows(lp) for fam in families]
+
+
 def build_lp(
     layout: Layout,
     trajectory: Trajectory,
@@ -589,6 +613,9 @@ def build_lp(
         ``g, s`` of the poses where the payload is held at rest
         (:func:`loadcap.holding.holding_coefficients`): rows ``s dm <= 1 - g - s m^0`` on
         the mass column alone (exact: the poses are fixed).
+
+    The trajectory families of a :class:`~loadcap.limits.DriveTrain` (torque rate, power,
+    RMS torque) add their linearised rows (:func:`family_rows`).
 
     Returns
     -------
@@ -641,6 +668,9 @@ def build_lp(
         G_hold, h_hold = holding_rows(layout, payload_kg, *holding)
         G_parts.append(G_hold)
         h_parts.append(h_hold)
+    for G_fam, h_fam in family_rows(layout, trajectory, payload_kg, lin, actuators, points):
+        G_parts.append(G_fam)
+        h_parts.append(h_fam)
     if layout.damped:
         j = np.arange(layout.block)
         a_cols = 1 + 2 * layout.block + j

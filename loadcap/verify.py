@@ -39,7 +39,9 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from .actuators import ActuatorModel
+from .capacity import drive_state
 from .dynamics.pinocchio_ import PinocchioDynamics
+from .limits.base import row_use
 from .settings import SolverSettings
 from .trajectory import Trajectory
 
@@ -143,8 +145,7 @@ def dense_check(
     the use ``(M, n)`` there."""
     dense = trajectory.dense(factor)
     tau = dynamics.inverse_dynamics(dense.q, dense.v, dense.a, payload_kg)
-    c_tau, c_v, rhs = actuators.inequalities()
-    use_rows = (c_tau[None] * tau[:, None, :] + c_v[None] * dense.v[:, None, :]) / rhs[None]
+    use_rows = row_use(*actuators.inequalities(), tau, dense.v)
     k, r, i = np.unravel_index(np.argmax(use_rows), use_rows.shape)
     names = actuators.row_names()
     worst = {
@@ -152,9 +153,27 @@ def dense_check(
         "joint": dynamics.robot.joint_names[i],
         "limit": names[r],
     }
+    top = float(use_rows[k, r, i])
+    families = getattr(actuators, "trajectory_limits", None)
+    if families:
+        tau_r, w = dynamics.split(dense.q, dense.v, dense.a)
+        state = drive_state(
+            dynamics, actuators, trajectory, dense.t, tau_r, w, dense.v, nodes=dense.t.size
+        )
+        for fam in families:
+            use = fam.use(state, payload_kg)
+            j = int(np.argmax(use))
+            worst.setdefault("families", {})[fam.name] = {
+                "use": float(use[j]),
+                "joint": dynamics.robot.joint_names[j],
+            }
+            if use[j] > top:
+                top = float(use[j])
+                worst.update(joint=dynamics.robot.joint_names[j], limit=fam.name)
+                worst.pop("t_s")  # a family's use is over the motion
     lo, hi = dynamics.robot.limits.lower, dynamics.robot.limits.upper
     excursion = float(max(0.0, np.max(lo - dense.q), np.max(dense.q - hi)))
-    return float(use_rows[k, r, i]), worst, excursion, dense, use_rows.max(axis=1)
+    return top, worst, excursion, dense, use_rows.max(axis=1)
 
 
 def _accelerations(dynamics: PinocchioDynamics, q, v, tau, payload_kg: float) -> np.ndarray:
@@ -301,12 +320,17 @@ def verify(
         Torques of the LP that produced the trajectory (its linear model), N m.
     settings : SolverSettings
     hand_model : RodriguesLagrangeModel, optional
-        For the independent correction torques; skipped when None.
+        For the independent correction torques; skipped when None.  It is given the
+        dynamics' armature (the task's rotor inertia, which the URDF does not hold).
     """
     scale = torque_scale(actuators)
     tau_check = dynamics.inverse_dynamics(trajectory.q, trajectory.v, trajectory.a, payload_kg)
     correction = float(np.max(np.abs(tau_lp - tau_check) / scale))
     correction_rl = discrepancy = None
+    armature = getattr(dynamics, "armature", None)
+    if hand_model is not None and armature is not None and np.any(armature):
+        # the URDF has no rotor inertia: the hand model takes the one the task gave
+        hand_model = hand_model.with_armature(armature)
     if hand_model is not None:
         tau_rl = np.array(
             [
@@ -340,8 +364,8 @@ def verify(
     if dense_use > 1 + settings.dense_tolerance:
         reasons.append(
             f"between the nodes the limits are exceeded by {100 * (dense_use - 1):.3g} % "
-            f"({worst['joint']}, {worst['limit']}, t = {worst['t_s']:.4g} s; tolerance "
-            f"{100 * settings.dense_tolerance:.3g} %): use more nodes"
+            f"({worst['joint']}, {worst['limit']}, t = {worst.get('t_s', math.nan):.4g} s; "
+            f"tolerance {100 * settings.dense_tolerance:.3g} %): use more nodes"
         )
     # the ranges hold at the nodes and the position's control points, whose hull holds the
     # curve: between them only the LP's feasibility error remains (see RANGE_TOLERANCE)
