@@ -11,6 +11,13 @@ all bodies): ``w = Y[:, cols(j)] @ phi_1``, where ``j`` is the joint that carrie
 payload frame and ``phi_1`` the ten dynamic parameters of a one-kilogram payload
 expressed in that joint's frame.  Derivatives for the linearisation come from
 ``computeRNEADerivatives`` on a model whose payload joint carries the current payload.
+
+Armature (reflected rotor inertia ``N^2 I_rotor`` per joint, kg m^2) is Pinocchio's
+``model.armature`` (a task's drive train puts it there): it adds ``armature * a`` to the
+torques and ``diag(armature)`` to the mass matrix and to ``dtau/da``.  Pinocchio 3 and later
+count it in RNEA, its derivatives, CRBA and ABA; with a Pinocchio that does not,
+the class adds it itself (:func:`_armature_support` probes which).  It does not depend on
+the payload, so ``w`` is unchanged, and it is linear in ``a``: no second derivative.
 """
 
 from __future__ import annotations
@@ -80,6 +87,26 @@ def _nodes(q, v, a, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return q, v, a
 
 
+def _armature_support(model: pin.Model, armature: np.ndarray) -> tuple[bool, bool]:
+    """Whether this Pinocchio's RNEA (with its derivatives and CRBA) and its ABA already
+    count ``model.armature``: ``(rnea, aba)``.  Pinocchio 3 and later do; where one does not,
+    :class:`PinocchioDynamics` adds ``armature * a`` (and ``diag(armature)``) itself."""
+    if not np.any(armature):
+        return True, True
+    bare = pin.Model(model)
+    bare.armature[:] = 0.0
+    q = pin.neutral(model)
+    zero = np.zeros(model.nv)
+    unit = np.ones(model.nv)
+    with_arm = pin.rnea(model, model.createData(), q, zero, unit)
+    without = pin.rnea(bare, bare.createData(), q, zero, unit)
+    rnea_counts = bool(np.allclose(with_arm - without, armature, rtol=1e-9, atol=1e-12))
+    tau = without + armature * unit
+    a = pin.aba(model, model.createData(), q, zero, tau)
+    aba_counts = bool(np.allclose(a, unit, rtol=1e-8, atol=1e-10))
+    return rnea_counts, aba_counts
+
+
 class PinocchioDynamics:
     """Dynamics of ``robot`` carrying a payload of shape ``payload``.
 
@@ -107,6 +134,9 @@ class PinocchioDynamics:
         self._base_inertia = self._model.inertias[self._joint].copy()
         self._phi_base = self._base_inertia.toDynamicParameters()
         self._mass_loaded = 0.0
+        #: reflected rotor inertia per joint (Pinocchio's ``model.armature``), kg m^2
+        self.armature = np.array(self._model.armature, dtype=float)
+        self._rnea_armature, self._aba_armature = _armature_support(self._model, self.armature)
 
     # ---------------------------------------------------------------- payload-laden model
     def _loaded(self, payload_kg: float) -> tuple[pin.Model, pin.Data]:
@@ -161,6 +191,8 @@ class PinocchioDynamics:
             tau_robot[k] = pin.rnea(model, data, qk, v[k], a[k])
             y = pin.computeJointTorqueRegressor(model, data, qk, v[k], a[k]).reshape(n, -1)
             w[k] = y[:, self._cols] @ self._phi_unit
+        if not self._rnea_armature:
+            tau_robot += self.armature * a
         return tau_robot, w
 
     def inverse_dynamics(self, q, v, a, payload_kg: float = 0.0) -> np.ndarray:
@@ -185,6 +217,8 @@ class PinocchioDynamics:
         tau = np.empty_like(q)
         for k in range(q.shape[0]):
             tau[k] = pin.rnea(model, data, cfg(q[k]), v[k], a[k])
+        if not self._rnea_armature:
+            tau += self.armature * a
         return tau[0] if single else tau
 
     def linearise(self, q, v, a, payload_kg: float) -> Linearisation:
@@ -221,6 +255,9 @@ class PinocchioDynamics:
             da[k] = np.triu(m) + np.triu(m, 1).T
             y = pin.computeJointTorqueRegressor(base, base_data, qk, v[k], a[k]).reshape(n, -1)
             w[k] = y[:, self._cols] @ self._phi_unit
+        if not self._rnea_armature:
+            tau += self.armature * a
+            da += np.diag(self.armature)
         return Linearisation(tau=tau, dtau_dq=dq, dtau_dv=dv, dtau_da=da, w=w)
 
     # ---------------------------------------------------------------- other quantities
@@ -229,13 +266,20 @@ class PinocchioDynamics:
         model, data = self._loaded(float(payload_kg))
         v = _one_node(v, self.n, "v (joint rates)")
         tau = _one_node(tau, self.n, "tau (joint torques)")
+        if not self._aba_armature:
+            cfg = self.robot.configuration(q)
+            rhs = tau - pin.nonLinearEffects(model, data, cfg, v)
+            return np.linalg.solve(self.mass_matrix(q, payload_kg), rhs)
         return pin.aba(model, data, self.robot.configuration(q), v, tau).copy()
 
     def mass_matrix(self, q, payload_kg: float = 0.0) -> np.ndarray:
         """Joint-space inertia matrix ``(n, n)``, kg m^2, by CRBA."""
         model, data = self._loaded(float(payload_kg))
         m = pin.crba(model, data, self.robot.configuration(q))
-        return np.triu(m) + np.triu(m, 1).T
+        m = np.triu(m) + np.triu(m, 1).T
+        if not self._rnea_armature:  # crba and rnea agree on the armature (probed together)
+            m += np.diag(self.armature)
+        return m
 
     def gravity_torque(self, q, payload_kg: float = 0.0) -> np.ndarray:
         """Torques ``(n,)`` that hold the arm still against gravity, N m."""

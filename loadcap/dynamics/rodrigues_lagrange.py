@@ -47,6 +47,8 @@ body ``j``, the rigid union of its child link, every link hung below that link o
       g(q) = - sum_i m_i (A_vc^i)^T g_vec
 
 * ``tau = M(q) a + c(q, v) + g(q)`` and ``a = M(q)^{-1} (tau - c - g)``.
+* Rotor inertia reflected through the gears (``armature``, ``N^2 I_rotor`` per joint,
+  :meth:`RodriguesLagrangeModel.with_armature`) adds ``diag(armature)`` to ``M``.
 
 Every quantity is affine in the payload mass, which is passed per call (``payload_kg``).
 """
@@ -215,6 +217,9 @@ class RodriguesLagrangeModel:
             _parallel_axis(self._payload_com)
         )
         idx = np.arange(self.nv)
+        #: reflected rotor inertia per joint (gear ratio^2 x rotor inertia), kg m^2; set with
+        #: :meth:`with_armature`
+        self.armature = np.zeros(self.nv)
         self._lower = idx[None, :] <= idx[:, None]  # [i, j]: joint j moves body i
         self._before = idx[None, :] < idx[:, None]  # [j, k]: joint k < j
 
@@ -490,6 +495,8 @@ class RodriguesLagrangeModel:
         mass_matrix = np.einsum("i,ija,ika->jk", mass, jac_com, jac_com) + np.einsum(
             "ija,ika->jk", jac_ang, inertia_jac
         )
+        # reflected rotor inertia: constant, on the diagonal (no q derivative)
+        mass_matrix[np.diag_indices(self.nv)] += self.armature
         gravity_torque = -np.einsum("i,ija,a->j", mass, jac_com, self.gravity)
         if not derivative:
             return mass_matrix, gravity_torque, None
@@ -626,6 +633,18 @@ class RodriguesLagrangeModel:
                 "the mass matrix is singular: some joint moves no mass; "
                 "give its links an inertia or lock it"
             ) from exc
+
+    def with_armature(self, armature) -> RodriguesLagrangeModel:
+        """A copy whose joints carry the reflected rotor inertia ``armature`` ``(n,)``, kg m^2
+        (added to the mass matrix's diagonal, as Pinocchio's ``model.armature``)."""
+        import copy
+
+        arm = _as_vector(armature, self.nv, "armature")
+        if np.any(arm < 0):
+            raise InputError(f"armature must be >= 0 kg m^2 per joint, got {arm.tolist()}")
+        out = copy.copy(self)
+        out.armature = arm.copy()
+        return out
 
     def __repr__(self) -> str:
         return f"RodriguesLagrangeModel(nv={self.nv}, joint_names={self.joint_names})"

@@ -29,6 +29,11 @@ the Lagrangian term is ``L(x) = lam . tau(x; m)``.  Its Hessian blocks
     ``G(v) = lam^T D_q(q, v, 0)`` of the model without gravity is quadratic in ``v``, so
     its central difference is exact (polarisation):
     ``H_qv[:, j] = (G(v + s e_j) - G(v - s e_j)) / (2 s)``, ``s = max(1, |v|_inf)``.  Exact.
+armature
+    ``diag(armature) a`` (reflected rotor inertia, Pinocchio's ``model.armature``) is
+    linear in ``a`` and constant in ``q``: it adds nothing to any block (the loaded
+    model's derivatives carry it unchanged), and nothing to the payload's (its unit model
+    has none).
 ``q-q``
     central differences of the analytic gradient ``lam^T D_q(q, v, a)`` of the loaded model
     (with gravity) in the joint coordinates ``theta``, stepping through
@@ -105,6 +110,7 @@ def unit_payload_model(dynamics: PinocchioDynamics) -> pin.Model:
     """
     robot = dynamics.robot
     model = pin.Model(robot.model)
+    model.armature[:] = 0.0  # the rotor inertia does not grow with the payload
     for j in range(len(model.inertias)):
         model.inertias[j] = pin.Inertia.Zero()
     model.inertias[robot.payload_joint_id] = robot.payload_placement.act(
