@@ -253,6 +253,7 @@ def _settings_overrides(args: argparse.Namespace) -> dict:
             ("lp_solver", args.solver),
             ("max_iterations", args.max_iterations),
             ("time_limit_s", args.time_limit),
+            ("starts", getattr(args, "starts", None)),  # solve only
         )
         if value is not None
     }
@@ -586,7 +587,12 @@ def cmd_solve(args) -> int:
         _err(progress_line(record, tolerance))
 
     try:
-        result = solve(task, callback=None if args.quiet else callback)
+        if task.settings.starts > 1:  # on a process pool: one line per start, not per LP
+            from .multistart import solve_starts
+
+            result = solve_starts(task, progress=None if args.quiet else _err)
+        else:
+            result = solve(task, callback=None if args.quiet else callback)
     except KeyboardInterrupt:
         # solve() turns Ctrl-C inside its loop into status "interrupted"; this one came
         # before the loop or during the verification, when no result exists yet
@@ -1158,6 +1164,13 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--time-limit", type=float, metavar="S", help="wall-clock budget, s")
     g.add_argument(
         "--duration", type=float, metavar="S", help="motion time, s (overrides the task file's)"
+    )
+    g.add_argument(
+        "--starts",
+        type=int,
+        metavar="N",
+        help="solve from N starting trajectories on a process pool (default 1); the best "
+        "answer, and the distinct local optima in the summary",
     )
     q = p.add_argument_group("quick form (instead of a task file)")
     src = q.add_mutually_exclusive_group()

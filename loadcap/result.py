@@ -35,6 +35,9 @@ per degree of freedom, angles for continuous joints; non-finite numbers are ``nu
                           feasible duration, ``interior`` (the interior-point phase) and
                           ``second_order`` (the experimental EQP steps) when they ran
 ``task``                  the task, as :meth:`loadcap.task.Task.to_dict` gives it
+``starts``                several starts (:mod:`loadcap.multistart`): ``count``, ``best``
+                          (the start that found the answer), ``optima`` (distinct payloads,
+                          how many starts reached each), ``runs``; empty for one start
 ``joint_names``, ``version``
 """
 
@@ -111,6 +114,9 @@ class PayloadResult:
     grids : list of dict
         The grids solved, coarsest first, the answer's last (see the module docstring's
         ``grids``).
+    starts : dict
+        Several starts: the distinct local optima found (see the module docstring's
+        ``starts``); empty for one start.
     """
 
     status: str
@@ -134,6 +140,7 @@ class PayloadResult:
     shortest_feasible_duration_s: float | None = None
     holding: dict = field(default_factory=dict)
     grids: list = field(default_factory=list)
+    starts: dict = field(default_factory=dict)
 
     @property
     def success(self) -> bool:
@@ -172,6 +179,7 @@ class PayloadResult:
             version=self.version,
             holding=self.holding,
             grids=self.grids,
+            starts=self.starts,
         )
         return data
 
@@ -222,6 +230,7 @@ class PayloadResult:
                 shortest_feasible_duration_s=None if shortest is None else float(shortest),
                 holding=data.get("holding", {}),
                 grids=data.get("grids", []),
+                starts=data.get("starts", {}),
                 **arrays,
             )
         except (KeyError, TypeError, ValueError) as exc:
@@ -322,6 +331,10 @@ class PayloadResult:
         ]
         lines += self.holding_lines()
         lines += self.grid_lines()
+        if self.starts:
+            from .multistart import starts_line
+
+            lines.append(starts_line(self.starts))
         if self.shortest_feasible_duration_s is not None:
             lines.append(
                 f"shortest duration feasible with zero payload: "

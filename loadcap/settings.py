@@ -20,6 +20,8 @@ ENDS = ("held", "free")
 #: largest number of nodes accepted (memory and time grow linearly; 2000 nodes of a 7-DOF
 #: arm is an LP of ~42 000 variables, still a few seconds per LP)
 MAX_NODES = 2000
+#: largest number of starting trajectories (:mod:`loadcap.multistart`)
+MAX_STARTS = 64
 
 
 @dataclass
@@ -168,6 +170,12 @@ class SolverSettings:
         reported, never required for ``converged``.
     cross_check : bool
         Also compute the correction torques with the Rodrigues-Lagrange model.
+    starts : int
+        Number of starting trajectories (:mod:`loadcap.multistart`): the default start, bumps
+        of each joint (mirror images skipped), random perturbations; screened on the coarse
+        grid, the best finished on the requested one, on a process pool.  The answer is the
+        best; the result's ``starts`` lists the distinct local optima found.  Default 1 (see
+        the module for the measurements behind it).
     """
 
     nodes: int = 100
@@ -211,6 +219,7 @@ class SolverSettings:
     max_nodes: int = 400
     simulate: bool = True
     cross_check: bool = True
+    starts: int = 1
 
     def __post_init__(self) -> None:
         self.validate()
@@ -264,6 +273,9 @@ class SolverSettings:
         if not 0 < self.accept_ratio < self.shrink_ratio < self.grow_ratio < 1:
             raise InputError("ratios must satisfy 0 < accept_ratio < shrink_ratio < grow_ratio < 1")
         self._check_integer("dense_factor", 1, "a positive integer")
+        self._check_integer("starts", 1, "a positive integer (1: one start)")
+        if self.starts > MAX_STARTS:
+            raise InputError(f"starts must be at most {MAX_STARTS}, got {self.starts}")
         self._validate_grids()
         if not isinstance(self.lp_solver, str) or not self.lp_solver:
             raise InputError(f"lp_solver must be a back-end name, got {self.lp_solver!r}")

@@ -403,7 +403,10 @@ def solve(
         Called after every LP (progress).
     **overrides
         Fields of :class:`~loadcap.settings.SolverSettings` (``nodes=200``,
-        ``scheme="euler"``, ``lp_solver="highs"``, ...) or ``duration``.
+        ``scheme="euler"``, ``lp_solver="highs"``, ...) or ``duration``.  With
+        ``starts > 1`` the task is solved from several starts
+        (:func:`loadcap.multistart.solve_starts`; ``callback`` is then not called, the
+        starts run in other processes).
 
     Returns
     -------
@@ -417,6 +420,10 @@ def solve(
         task = task.with_settings(**overrides)
     settings = task.settings
     check_solver(settings.lp_solver)
+    if settings.starts > 1:  # several starting trajectories, on a process pool
+        from .multistart import solve_starts
+
+        return solve_starts(task, initial=initial)
     robot = task.robot
     dynamics = PinocchioDynamics(robot, task.payload)
     boundary = Boundary.of_task(task)
