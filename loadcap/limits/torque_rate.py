@@ -107,5 +107,7 @@ class TorqueRate(TrajectoryLimit):
             row = T[idx] - w0
             scale_end = 1.0 / (self.rate * step)
             jump = lp.lin.dtau_da[node] @ lp.a_nodes[node]
-            parts.append(two_sided((sp.diags(scale_end) @ row).tocsr(), jump * scale_end, 0.0))
+            parts.append(
+                two_sided((sp.diags(scale_end) @ row).tocsr(), jump * scale_end, 0.0, clip=False)
+            )
         return stack_rows(parts, layout.size)
