@@ -7,31 +7,36 @@ trajectory, this phase finishes with Newton steps on the perturbed KKT condition
 
 .. math::
 
-    \min_d\; -d_m - \mu \sum_r \log s_r(d), \qquad s_r(d) = 1 + \epsilon - g_r(x^0 + d),
-    \qquad A d = b
+    \min_{d, s}\; -d_m - \mu \sum_r \log s_r \quad\text{s.t.}\quad
+    c_r = g_r(x^0 + d) + s_r - 1 - \epsilon_r = 0, \qquad A d = b
 
 where ``g_r`` are all limit rows (actuator rows at the check points, with the nonlinear
 inverse dynamics; the linear rows: joint ranges, control points, holding rows, ``m >= 0``),
 ``A d = b`` the scheme and the boundary equations (linear: they hold exactly on every
 iterate), and ``epsilon`` a shift of :data:`SHIFT` that makes the LP's iterate (which sits
-*on* its active limits) strictly interior.  With slacks kept primal-feasible
-(``s = 1 + eps - g`` exactly) and multipliers ``z``, one Newton step solves
+*on* its active limits) strictly interior.  The slacks ``s`` are variables of their own
+(Nocedal & Wright, ch. 19; IPOPT): the first ones are centred on the LP's duals
+(``s = max(true slack, mu / z)``), so the start may exceed a row by ``mu / z`` and the steps
+take it back, instead of creeping away from the boundary.  With multipliers ``z`` one Newton
+step solves
 
 .. math::
 
     \begin{pmatrix} H_L + J^T \Sigma J + \delta D & A^T \\ A & -\varepsilon I \end{pmatrix}
     \begin{pmatrix} \Delta \\ y \end{pmatrix} =
-    \begin{pmatrix} e_m - J^T (\mu / s) \\ b - A d \end{pmatrix},
-    \qquad z^+ = \mu / s + \Sigma J \Delta
+    \begin{pmatrix} e_m - J^T (\mu / s + \Sigma c) \\ b - A d \end{pmatrix},
+    \qquad \Delta s = -c - J \Delta, \qquad \Delta z = \mu / s - z - \Sigma \Delta s
 
 with ``Sigma = diag(z / s)`` and ``H_L = sum_c lam_c nabla^2 tau_c`` the Hessian of the
 Lagrangian (:mod:`loadcap.dynamics.second_order`, the payload-state coupling included;
-``lam_{c,i} = sum_r z_{c,r,i} c_tau / rhs``).  ``delta`` grows until the step descends the
-barrier merit ``-m - mu sum log s``; a backtracking line search keeps every ``s`` positive
-(fraction to the boundary 0.995) and asks for Armijo decrease; ``mu`` falls superlinearly
-(``mu <- min(mu / 5, mu^1.5)``) once the barrier problem is solved to ``10 mu``
-(Nocedal & Wright, ch. 19; IPOPT's update).  Every iterate is strictly feasible, so the
-answer is the closed-form payload of the last trajectory with the exact limits
+``lam_{c,i} = sum_r z_{c,r,i} c_tau / rhs``).  ``delta`` grows until the step has positive
+curvature.  The step length comes from IPOPT's filter line search (Waechter & Biegler 2006:
+a trial is taken when it lowers the infeasibility ``||c||_1`` or the barrier objective
+enough and no earlier pair dominates it; Armijo on the objective once nearly feasible),
+from the fraction to the boundary (0.995) of ``s`` and ``z``, with one second-order
+correction of the rows' curvature; a slack below its row's true slack is reset up to it.
+``mu`` falls tenfold once its barrier problem is solved to ``10 mu``.  The answer is the
+closed-form payload of the last trajectory with the exact limits
 (:func:`loadcap.capacity.carried_at`), judged by the loop like any other step.
 """
 
@@ -64,8 +69,21 @@ MU0 = 1e-3
 #: the barrier parameter falls tenfold each time its problem is solved (a larger cut, as
 #: IPOPT's mu^1.5, stalled a UR5 transfer: the next barrier problem was too far away)
 MU_FACTOR = 0.1
+#: smallest regularisation (relative to the payload and the trust scales)
+DELTA_FLOOR = 1e-10
 #: fraction to the boundary
 TAU = 0.995
+#: largest first slack of a row the LP holds active with a negligible dual (limit use): the
+#: start may exceed such a row by this much, the steps take it back
+PUSH = 1e-2
+#: a barrier problem is solved when its KKT error is within this factor of mu
+KKT_FACTOR = 10.0
+#: multipliers are kept within this factor of the primal-dual centre ``mu / s``
+KAPPA_SIGMA = 1e10
+#: sufficient decrease of the barrier objective (Armijo)
+ARMIJO = 1e-4
+#: the filter's margins (IPOPT's gamma_theta = gamma_phi)
+GAMMA = 1e-5
 
 
 @dataclass
@@ -147,6 +165,8 @@ class InteriorPoint:
         )
         self.A = system.A.tocsr()
         self.b = system.b.copy()
+        self.grad_f = np.zeros(N)
+        self.grad_f[0] = -1.0
         q_scale, v_scale, a_scale, m_scale = self.scales
         K, n = layout.nodes, layout.n
         self.inv_scale2 = np.concatenate(
@@ -217,10 +237,51 @@ class InteriorPoint:
             First barrier parameter, kg.
         duals : (C r n,) array, optional
             Multipliers of the actuator rows (an LP's duals about the same trajectory):
-            the first Hessian's estimate (else ``mu / s``).
+            they centre the first slacks (``s z = mu``) and start the Hessian.
         """
         clock = time.perf_counter()
         self._setup(trajectory, payload_kg)
+        it = self._start(payload_kg, mu_start, duals)
+        if it is None:
+            return InteriorOutcome(trajectory, payload_kg, 0, "start not interior")
+        floor = mu_floor * it.scale_m
+        trace = []
+        ending = "out of steps"
+        for _ in range(max_steps):
+            if time.perf_counter() - clock > time_limit_s:
+                ending = "out of time"
+                break
+            taken = self._step(it)
+            if taken is None:
+                ending = "singular" if it.alpha is None else "no acceptable step"
+                break
+            kkt = taken
+            trace.append(
+                {
+                    "mu": it.mu,
+                    "payload_kg": float(self.x0[0] + it.d[0]),
+                    "alpha": it.alpha,
+                    "delta": it.delta,
+                    "kkt": kkt,
+                    "fraction": it.fraction,
+                    "infeasibility": float(np.max(it.s - it.s_true, initial=0.0)),
+                    "smin": float(np.min(it.s)),
+                    "time_s": time.perf_counter() - clock,
+                }
+            )
+            if kkt <= KKT_FACTOR * it.mu / it.scale_m:
+                if it.mu <= floor:
+                    ending = "converged"
+                    break
+                it.mu = max(floor, MU_FACTOR * it.mu)
+                it.filter = []  # a new barrier problem: IPOPT resets the filter
+            it.delta = max(DELTA_FLOOR, it.delta / 3.0)
+        traj, m = self.trajectory_of(it.d)
+        return InteriorOutcome(traj, m, len(trace), ending, trace)
+
+    def _start(self, payload_kg: float, mu: float, duals) -> _Iterate | None:
+        """The first iterate: rows shifted to make the trajectory strictly interior, slacks
+        centred on the duals (``s = max(true slack, mu / z)``), None when not interior."""
         N = self.layout.size
         d = np.zeros(N)
         self.shift = 0.0
@@ -230,86 +291,70 @@ class InteriorPoint:
             [np.full(self.n_act, SHIFT), np.full(s0.size - self.n_act, LINEAR_SHIFT)]
         )
         self.shift = base + np.maximum(-s0, 0.0)
-        s = self.slacks(d)
-        if np.any(s <= 0):
-            return InteriorOutcome(trajectory, payload_kg, 0, "start not interior")
-        scale_m = max(1.0, payload_kg)
-        mu = mu_start
-        floor = mu_floor * scale_m
+        s_true = self.slacks(d)
+        if np.any(s_true <= 0):
+            return None
+        z = np.full(s_true.size, mu / PUSH)
+        if duals is not None:
+            lp = np.asarray(duals[: self.n_act], dtype=float)
+            z[: self.n_act] = np.where(lp > mu / PUSH, lp, mu / PUSH)
+        s = np.maximum(s_true, mu / z)
         z = mu / s
         if duals is not None:
             z[: self.n_act] = np.maximum(z[: self.n_act], duals[: self.n_act])
-        y = np.zeros(self.A.shape[0])
-        delta = 1e-8
-        trace = []
-        ending = "out of steps"
-        grad_f = np.zeros(N)
-        grad_f[0] = -1.0
-        for _ in range(max_steps):
-            if time.perf_counter() - clock > time_limit_s:
-                ending = "out of time"
-                break
-            J, lin, states, m = self.jacobian(d)
-            lam = torque_multipliers(
-                z[: self.n_act], np.arange(self.n_act), self.n_act, self.ct, self.points.count
-            )
-            H = lagrangian_hessian_columns(
-                self.dynamics, self.layout, self.points, states, lam, m
-            )
-            sigma = z / s
-            W = (H + J.T @ sp.diags(sigma) @ J).tocsc()
-            rhs_x = -grad_f - J.T @ (mu / s)
-            rhs_y = self.b - self.A @ d
-            solved = self._newton(W, rhs_x, rhs_y, delta, grad_f, J, s, mu, scale_m)
-            if solved is None:
-                ending = "singular"
-                break
-            dx, y_new, delta, lu = solved
-            alpha, fraction, d_new, s_new = self._line_search(d, dx, s, mu, J, grad_f, sigma, lu)
-            if alpha == 0.0:
-                ending = "no acceptable step"
-                break
-            z_plus = mu / s + sigma * (J @ dx)
-            alpha_z = _fraction_to_boundary(z, z_plus - z)
-            z = np.maximum(z + alpha_z * (z_plus - z), 1e-20)
-            d, s, y = d_new, s_new, y_new
-            # KKT error of the barrier problem, and the mu update
-            dual = grad_f + self.A.T @ y + J.T @ z  # J of the step's start: an estimate
-            kkt = max(
-                float(np.max(np.abs(dual) * np.sqrt(1.0 / self.inv_scale2))) / scale_m,
-                float(np.max(np.abs(z * s - mu))) / scale_m,
-            )
-            trace.append(
-                {
-                    "mu": mu,
-                    "payload_kg": float(self.x0[0] + d[0]),
-                    "alpha": alpha,
-                    "delta": delta,
-                    "kkt": kkt,
-                    "fraction": fraction,
-                    "time_s": time.perf_counter() - clock,
-                }
-            )
-            if kkt <= 10.0 * mu / scale_m:
-                if mu <= floor:
-                    ending = "converged"
-                    break
-                mu = max(floor, MU_FACTOR * mu)
-            delta = max(1e-8, delta / 3.0)
-        traj, m = self.trajectory_of(d)
-        return InteriorOutcome(traj, m, len(trace), ending, trace)
+        scale_m = max(1.0, payload_kg)
+        it = _Iterate(d, s, s_true, z, np.zeros(self.A.shape[0]), mu, scale_m)
+        theta0 = float(np.sum(s - s_true))
+        it.theta_max = 1e4 * max(1.0, theta0)
+        it.theta_min = 1e-4 * max(1.0, theta0)
+        return it
 
-    def _newton(self, W, rhs_x, rhs_y, delta, grad_f, J, s, mu, scale_m):
-        """Solve the reduced KKT system; grow ``delta`` until the step descends the barrier
-        merit.  Returns ``(dx, y, delta, factorisation)`` or None."""
+    def _step(self, it: _Iterate) -> float | None:
+        """One Newton step on the barrier problem from ``it`` (updated in place); returns
+        the KKT error of the barrier problem after it, None when no step was taken."""
+        J, lin, states, m = self.jacobian(it.d)
+        lam = torque_multipliers(
+            it.z[: self.n_act], np.arange(self.n_act), self.n_act, self.ct, self.points.count
+        )
+        H = lagrangian_hessian_columns(self.dynamics, self.layout, self.points, states, lam, m)
+        sigma = it.z / it.s
+        c = it.s - it.s_true
+        W = (H + J.T @ sp.diags(sigma) @ J).tocsc()
+        rhs_x = -self.grad_f - J.T @ (it.mu / it.s + sigma * c)
+        rhs_y = self.b - self.A @ it.d
+        it.alpha = None
+        solved = self._newton(W, rhs_x, rhs_y, it)
+        if solved is None:
+            return None
+        dx, y_new, lu = solved
+        ds = -c - J @ dx
+        dz = it.mu / it.s - it.z - sigma * ds
+        slope = float(self.grad_f @ dx - it.mu * np.sum(ds / it.s))
+        if not self._line_search(it, dx, ds, slope, J, sigma, lu):
+            it.alpha = 0.0
+            return None
+        alpha_z = _fraction_to_boundary(it.z, dz)
+        z = it.z + alpha_z * dz
+        # keep z within a factor KAPPA_SIGMA of the primal-dual centre (IPOPT's safeguard)
+        centre = it.mu / it.s
+        it.z = np.clip(z, centre / KAPPA_SIGMA, centre * KAPPA_SIGMA)
+        it.y = y_new
+        dual = self.grad_f + self.A.T @ it.y + J.T @ it.z  # J of the step's start: an estimate
+        return max(
+            float(np.max(np.abs(dual) * np.sqrt(1.0 / self.inv_scale2))) / it.scale_m,
+            float(np.max(np.abs(it.z * it.s - it.mu))) / it.scale_m,
+            float(np.max(np.abs(it.s - it.s_true))),
+        )
+
+    def _newton(self, W, rhs_x, rhs_y, it: _Iterate):
+        """Solve the reduced KKT system; grow ``delta`` until the step has positive
+        curvature.  Returns ``(dx, y, factorisation)`` or None."""
         N = W.shape[0]
         n_eq = self.A.shape[0]
-        grad_phi = grad_f + J.T @ (mu / s)
+        delta = it.delta
         for _ in range(12):
-            reg = sp.diags(delta * scale_m * self.inv_scale2)
-            K = sp.bmat(
-                [[W + reg, self.A.T], [self.A, -1e-12 * sp.identity(n_eq)]], format="csc"
-            )
+            W_reg = W + sp.diags(delta * it.scale_m * self.inv_scale2)
+            K = sp.bmat([[W_reg, self.A.T], [self.A, -1e-12 * sp.identity(n_eq)]], format="csc")
             try:
                 lu = spla.splu(K, permc_spec="COLAMD")
                 sol = lu.solve(np.concatenate([rhs_x, rhs_y]))
@@ -320,53 +365,111 @@ class InteriorPoint:
                 delta = max(10.0 * delta, 1e-6)
                 continue
             dx = sol[:N]
-            if grad_phi @ dx < 0 or np.max(np.abs(dx)) == 0.0:
-                return dx, sol[N:], delta, lu
+            if float(dx @ (W_reg @ dx)) > 0 or np.max(np.abs(dx)) == 0.0:
+                it.delta = delta
+                return dx, sol[N:], lu
             delta = max(10.0 * delta, 1e-6)
         return None
 
-    def _line_search(self, d, dx, s, mu, J, grad_f, sigma, lu):
-        """Backtracking on the barrier merit with every slack kept positive; when the
-        first trial fails, one second-order correction (the slacks' curvature error at the
-        trial, fed back through the same factorisation ``lu``) is tried first.  Returns
-        ``(alpha, linearised fraction to the boundary, d, s)`` (``alpha = 0``: no step)."""
-        Jdx = J @ dx
-        # linearised fraction to the boundary, then check the true slacks
-        alpha = fraction = _fraction_to_boundary(s, -Jdx)
-        phi0 = float(grad_f @ d - mu * np.sum(np.log(s)))
-        slope = float(grad_f @ dx + mu * np.sum(Jdx / s))
-        corrected = self._second_order_correction(d, dx, s, mu, J, grad_f, sigma, alpha, lu)
-        if corrected is not None:
-            d_new, s_new, phi = corrected
-            if phi <= phi0 + 1e-4 * alpha * slope:
-                return alpha, fraction, d_new, s_new
-        for _ in range(20):
-            d_new = d + alpha * dx
-            s_new = self.slacks(d_new)
-            if np.all(s_new > 1e-3 * (1.0 - TAU) * s):
-                phi = float(grad_f @ d_new - mu * np.sum(np.log(s_new)))
-                if phi <= phi0 + 1e-4 * alpha * slope:
-                    return alpha, fraction, d_new, s_new
-            alpha *= 0.5
-        return 0.0, fraction, d, s
+    def _measures(self, it: _Iterate, d, s, s_true) -> tuple[float, float]:
+        """``(theta, phi)``: the rows' infeasibility ``||s - s_true||_1`` (limit use) and the
+        barrier objective ``-m - mu sum log s`` (kg)."""
+        theta = float(np.sum(np.abs(s - s_true)))
+        return theta, float(self.grad_f @ d - it.mu * np.sum(np.log(s)))
 
-    def _second_order_correction(self, d, dx, s, mu, J, grad_f, sigma, alpha, lu):
-        """``alpha dx`` plus the correction that brings the true slacks at the trial back to
-        their linear prediction: ``(H + J^T Sigma J) c = -J^T Sigma e``, ``A c = 0``, with
-        ``e`` the prediction minus the true slacks; None when it does not apply."""
-        trial = d + alpha * dx
-        s_trial = self.slacks(trial)
-        predicted = s - alpha * (J @ dx)
-        if np.all(s_trial > 1e-3 * (1.0 - TAU) * s):
-            return None  # the plain step keeps the slacks: no correction needed
-        e = predicted - s_trial
-        rhs = np.concatenate([-(J.T @ (sigma * e)), np.zeros(self.A.shape[0])])
-        correction = lu.solve(rhs)[: d.size]
-        d_new = trial + correction
-        s_new = self.slacks(d_new)
-        if not np.all(s_new > 1e-3 * (1.0 - TAU) * s):
+    def _trial(self, d, s):
+        """The true slacks at ``d`` and ``s`` reset up to them (a slack below its row's
+        true slack is raised to it: less infeasible, lower barrier objective)."""
+        s_true = self.slacks(d)
+        return np.maximum(s, s_true), s_true
+
+    def _acceptable(self, it: _Iterate, trial, current, alpha: float, slope: float):
+        """IPOPT's filter test (Waechter & Biegler 2006) of ``trial = (theta, phi)`` from
+        ``current``: ``"armijo"`` (an objective step), ``"filter"`` (a step that the filter
+        takes and remembers) or None (rejected)."""
+        theta, phi = trial
+        theta0, phi0 = current
+        if theta > it.theta_max:
             return None
-        return d_new, s_new, float(grad_f @ d_new - mu * np.sum(np.log(s_new)))
+        for theta_j, phi_j in it.filter:
+            if theta >= theta_j and phi >= phi_j:
+                return None
+        switching = slope < 0 and alpha * (-slope) ** 2.3 > theta0**1.1
+        if switching and theta0 <= it.theta_min:
+            return "armijo" if phi <= phi0 + ARMIJO * alpha * slope else None
+        if theta <= (1.0 - GAMMA) * theta0 or phi <= phi0 - GAMMA * theta0:
+            return "filter"
+        return None
+
+    def _line_search(self, it: _Iterate, dx, ds, slope, J, sigma, lu) -> bool:
+        """Backtracking filter line search from the fraction to the boundary of the slacks;
+        when the first trial fails, one second-order correction of the rows' curvature
+        (fed back through the same factorisation ``lu``).  Updates ``it``; False when no
+        step is acceptable."""
+        alpha = it.fraction = _fraction_to_boundary(it.s, ds)
+        current = self._measures(it, it.d, it.s, it.s_true)
+        kind = None
+        for trial in range(20):
+            d_new = it.d + alpha * dx
+            s_new, s_true = self._trial(d_new, it.s + alpha * ds)
+            measures = self._measures(it, d_new, s_new, s_true)
+            kind = self._acceptable(it, measures, current, alpha, slope)
+            if kind is None and trial == 0 and measures[0] >= current[0]:
+                corrected = self._second_order_correction(it, d_new, s_new, s_true, lu, J, sigma)
+                if corrected is not None:
+                    kind = self._acceptable(it, corrected[0], current, alpha, slope)
+                    if kind is not None:
+                        measures, d_new, s_new, s_true = corrected
+            if kind is not None:
+                break
+            alpha *= 0.5
+        else:
+            return False
+        if kind == "filter":
+            theta0, phi0 = current
+            it.filter.append(((1.0 - GAMMA) * theta0, phi0 - GAMMA * theta0))
+        it.alpha = alpha
+        it.d, it.s, it.s_true = d_new, s_new, s_true
+        return True
+
+    def _second_order_correction(self, it: _Iterate, d, s, s_true, lu, J, sigma):
+        """From the trial ``(d, s)``: the step that removes its rows' residual
+        ``c = s - s_true`` to first order, ``(H + J^T Sigma J) e = -J^T Sigma c``, ``A e = 0``;
+        ``((theta, phi), d, s, s_true)`` or None when it leaves the interior."""
+        c = s - s_true
+        if not np.any(c > 0):
+            return None
+        rhs = np.concatenate([-(J.T @ (sigma * c)), np.zeros(self.A.shape[0])])
+        e = lu.solve(rhs)[: d.size]
+        ds = -c - J @ e
+        if np.any(s + ds <= (1.0 - TAU) * s):
+            return None
+        d_new = d + e
+        s_new, s_true_new = self._trial(d_new, s + ds)
+        return self._measures(it, d_new, s_new, s_true_new), d_new, s_new, s_true_new
+
+
+@dataclass
+class _Iterate:
+    """The phase's state: ``d`` (N,), slacks ``s`` and the rows' true slacks ``s_true``
+    (R,), multipliers ``z`` (R,) and ``y`` (equalities), barrier parameter ``mu`` (kg),
+    the payload scale (kg), the filter's pairs ``(theta, phi)`` and bounds on ``theta``,
+    the regularisation ``delta``, the last step's ``alpha`` (None: no step) and fraction
+    to the boundary."""
+
+    d: np.ndarray
+    s: np.ndarray
+    s_true: np.ndarray
+    z: np.ndarray
+    y: np.ndarray
+    mu: float
+    scale_m: float
+    filter: list = field(default_factory=list)
+    theta_max: float = math.inf
+    theta_min: float = 0.0
+    delta: float = DELTA_FLOOR
+    alpha: float | None = 0.0
+    fraction: float = 1.0
 
 
 def _fraction_to_boundary(x: np.ndarray, dx: np.ndarray) -> float:
