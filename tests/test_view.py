@@ -355,9 +355,11 @@ def chromium() -> str:
     return _chromium()
 
 
-def open_page(chromium, page_path: Path, query: str, tmp: Path, screenshot: Path | None = None):
-    """Load the page headless, let it run 4 s of virtual time; its ``<body>`` attributes,
-    its title and Chromium's console log."""
+def open_page(
+    chromium, page_path: Path, query: str, tmp: Path, screenshot: Path | None = None, budget=4000
+):
+    """Load the page headless, let it run ``budget`` ms of virtual time; its ``<body>``
+    attributes, its title, its error box and Chromium's console log."""
     profile = tmp / f"profile-{len(list(tmp.glob('profile-*')))}"
     argv = [
         chromium,
@@ -373,7 +375,7 @@ def open_page(chromium, page_path: Path, query: str, tmp: Path, screenshot: Path
         "--hide-scrollbars",
         f"--user-data-dir={profile}",
         f"--window-size={WINDOW[0]},{WINDOW[1]}",
-        "--virtual-time-budget=4000",
+        f"--virtual-time-budget={budget}",
         "--enable-logging=stderr",
         "--v=0",
         "--dump-dom",
@@ -400,15 +402,16 @@ def assert_no_script_error(attrs, title, errors, log):
 
 def test_browser_plays_the_motion(chromium, seed_page, tmp_path):
     attrs, title, errors, log = open_page(
-        chromium, seed_page[0], f"play=1&speed=2&loop=0&pane={PANE}", tmp_path
+        chromium, seed_page[0], f"play=1&speed=0.5&loop=0&pane={PANE}", tmp_path, budget=8000
     )
     assert_no_script_error(attrs, title, errors, log)
     assert attrs["state"] == "ready" and attrs["trajectory"] == "after"
-    # it played: several nodes shown one after the other, the last one drawn; and it is
-    # either still playing or it stopped at the end (loop=0). How far it got in the time
-    # the browser gave depends on how fast it renders, so that is not asserted.
+    # it played: it left node 0 by itself, showing nodes one after the other and drawing
+    # them; it is either still playing or it stopped at the end (loop=0). How far it got
+    # depends on how often headless Chromium gives the page an animation frame (3 to 14
+    # nodes seen in the same budget), so that is not asserted.
     frame = int(attrs["frame"])
-    assert int(attrs["frames-shown"]) >= 3 and frame > 0
+    assert int(attrs["frames-shown"]) >= 2 and frame > 0
     assert attrs["playing"] == "1" or (attrs["playing"] == "0" and frame == NODES - 1)
     trajectory, drawn = attrs["rendered"].split(":")
     assert trajectory == "after" and 0 < int(drawn) <= frame

@@ -118,16 +118,16 @@
 
   const COLOURS = { after: 0x1f77b4, before: 0x7f7f7f };
   const names = Object.keys(scene.trajectories);
-  const size = Math.max(0.3, Math.hypot(...scene.camera.target.map((x, i) => x - scene.camera.position[i])) / 3.0);
+  const size = Math.max(0.3, Math.hypot(...scene.camera.target.map((x, i) => x - scene.camera.position[i])) / 2.4);
 
   function buildPaths() {
     for (const name of names) {
       const path = scene.trajectories[name].path;
       const group = new THREE.Group();
-      group.add(tube(path, 0.006 * size, COLOURS[name], name === "after" ? 1 : 0.6));
+      group.add(tube(path, 0.012 * size, COLOURS[name], name === "after" ? 1 : 0.6));
       const ends = [[path[0], 0x222222], [path[path.length - 1], 0xd62728]];
       for (const [p, colour] of ends) {
-        const ball = new THREE.Mesh(new THREE.SphereGeometry(0.015 * size, 16, 8), material([
+        const ball = new THREE.Mesh(new THREE.SphereGeometry(0.03 * size, 16, 8), material([
           ((colour >> 16) & 255) / 255, ((colour >> 8) & 255) / 255, (colour & 255) / 255, 1]));
         ball.position.set(p[0], p[1], p[2]);
         group.add(ball);

@@ -144,6 +144,22 @@ def _trajectory(label, kg, t, q, use, robot, visuals: Visuals) -> dict:
     }
 
 
+def _view_direction(path: np.ndarray) -> np.ndarray:
+    """From the scene towards the camera: across the path's chord (the path seen from the
+    side, in three-quarter view), from the side away from the base, a little from above."""
+    chord = path[-1] - path[0]
+    across = np.array([chord[1], -chord[0], 0.0])
+    if np.linalg.norm(across) < 1e-3:  # a vertical or a closed path
+        across = np.array([0.5, -1.0, 0.0])
+    middle = 0.5 * (path[0] + path[-1])
+    if np.dot(across[:2], middle[:2]) < 0:
+        across = -across
+    across /= np.linalg.norm(across)
+    along = np.array([across[1], -across[0], 0.0])  # a three-quarter view, not face-on
+    direction = across + 0.5 * along + np.array([0.0, 0.0, 0.5])
+    return direction / np.linalg.norm(direction)
+
+
 def _camera(trajectories: list[dict]) -> dict:
     points = []
     for traj in trajectories:
@@ -154,9 +170,8 @@ def _camera(trajectories: list[dict]) -> dict:
     lo, hi = points.min(axis=0), points.max(axis=0)
     centre = 0.5 * (lo + hi)
     radius = max(0.5 * float(np.linalg.norm(hi - lo)), 0.2)
-    direction = np.array([1.0, -1.6, 0.7])
-    direction /= np.linalg.norm(direction)
-    return {"target": _round(centre), "position": _round(centre + 3.0 * radius * direction)}
+    direction = _view_direction(np.asarray(trajectories[0]["path"]))
+    return {"target": _round(centre), "position": _round(centre + 2.4 * radius * direction)}
 
 
 def build_scene(result, robot=None, *, meshes: bool = True) -> dict:
