@@ -927,7 +927,7 @@ def cmd_sweep(args) -> int:
         _check_duration(float(values[-1]))
 
         def sweep(executor):
-            return sweep_duration(task, values, executor, **run)
+            return sweep_duration(task, values, executor, args.second_pass, **run)
 
     elif args.kind == "com-offset":
         values = _values(args.min, args.max, _steps(args.steps, "--steps"), "--min/--max")
@@ -951,6 +951,8 @@ def cmd_sweep(args) -> int:
         return EXIT_INTERRUPTED
     print(table.to_text())
     print(table.summary(), flush=True)
+    if table.second_pass is not None:
+        print(table.second_pass.summary(), flush=True)
     if args.out is not None and not args.quiet:
         _err(f"table written to {args.out}")
     if args.kind == "duration" and args.payload is not None:
@@ -1337,6 +1339,11 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--steps", required=True, metavar="N", help="number of durations")
     k.add_argument(
         "--payload", type=float, metavar="KG", help="also: the shortest time for this payload"
+    )
+    k.add_argument(
+        "--second-pass",
+        action="store_true",
+        help="then solve each duration again from the next longer one's answer, keep the better",
     )
     k = kinds.add_parser(
         "com-offset",

@@ -22,12 +22,13 @@ Each start is solved on a process pool (:func:`loadcap.sweeps.runner.backend_of`
 worker processes, ``workers`` of them, default the cores); each solve is an ordinary
 :func:`loadcap.solve` of the task with ``starts = 1`` and the start as ``initial``.
 
-Screening (default on when ``N > 2``): every start is first solved on the coarse grid
-of the task's continuation schedule only (26 nodes for 100), and only the best
-``finish`` distinct coarse optima (default 2) are finished on the requested grid, from their
-coarse answers; the default start is always among those finished, so the answer is never
-worse than one start's.  Screening costs ``N`` coarse solves (about a tenth of a full solve
-each on the seed task) instead of ``N`` full ones.
+Screening (default on when ``N > 2``): every start is first solved on the coarse grid of
+the task's continuation schedule only (26 nodes for 100), and only the best ``finish``
+distinct coarse optima (default 2) are finished on the requested grid, from their coarse
+answers moved onto it (:func:`loadcap.continuation.transfer`); the default start is always
+finished, and as one solve runs it (from its own start, with its own continuation), so the
+answer is never worse than one start's, and on a tie it is the same answer.  A coarse
+solve of the seed task takes about an eighth of a full one (0.4-0.7 s against 4.4 s).
 
 The answer is the best converged result (else the best feasible one); its
 :attr:`~loadcap.result.PayloadResult.starts` holds ``count``, ``screened``, ``best`` (the
@@ -61,6 +62,8 @@ OPTIMA_RTOL = 1e-3
 RANDOM_SEED = 20131012
 #: starts finished on the requested grid after screening (the default start is one of them)
 FINISH = 2
+#: payloads this close (relative) are a tie, which the earlier start wins
+TIE = 1e-6
 
 
 @dataclass
@@ -196,14 +199,16 @@ def solve_start(job: dict) -> dict:
     out = {"label": job["label"], "result": None, "message": ""}
     try:
         task = base_task(job["task"])
-        start = job["start"]
-        initial = Trajectory(
-            np.asarray(start["t"]),
-            np.asarray(start["q"]),
-            np.asarray(start["v"]),
-            np.asarray(start["a"]),
-            str(start["scheme"]),
-        )
+        start = job["start"]  # None: the task's own quintic, as one solve starts
+        initial = None
+        if start is not None:
+            initial = Trajectory(
+                np.asarray(start["t"]),
+                np.asarray(start["q"]),
+                np.asarray(start["v"]),
+                np.asarray(start["a"]),
+                str(start["scheme"]),
+            )
         result = solve(task, initial=initial, starts=1, **job.get("settings", {}))
         out["result"] = result.to_dict()
     except LoadcapError as exc:
@@ -299,7 +304,10 @@ def _best(outcomes: list[dict]) -> dict | None:
         pool = [o for o in usable if accept is None or o["result"]["status"] in accept]
         pool = [o for o in pool if o["result"]["status"] != "infeasible"] or pool
         if pool:
-            return max(pool, key=lambda o: o["result"]["payload_kg"] or 0.0)
+            best = max(pool, key=lambda o: o["result"]["payload_kg"] or 0.0)
+            top = best["result"]["payload_kg"] or 0.0
+            # the first start (the default) on a tie: the answer one start would give
+            return next(o for o in pool if (o["result"]["payload_kg"] or 0.0) >= top * (1 - TIE))
     return None
 
 
@@ -359,6 +367,7 @@ def solve_starts(
     if count == 1:
         return solve(single, initial=initial)
     starts = starting_set(single, count, initial)
+    given = None if initial is None else _trajectory_dict(initial)  # the default start, as is
     description = single.to_dict()
     schedule = grid_schedule(single.settings.nodes, single.settings)
     if screen is None:
@@ -391,11 +400,24 @@ def solve_starts(
             say(f"start {run['label']!r} (coarse, {schedule[0]} nodes): "
                 f"{run['payload_kg']:.4f} kg, {run['status']}")  # fmt: skip
         picked = _pick(screened, runs, finish)
+        # the default start is finished as one solve would run it (the same answer, so
+        # never worse than one start); the others from their coarse answers, moved onto
+        # the requested grid as the continuation moves them, without coarse grids again
         finals = [
-            {"label": screened[k]["label"], "task": description, "settings": {},
-             "start": _coarse_answer(screened[k]) or _trajectory_dict(starts[k].trajectory)}
-            for k in picked
-        ]  # fmt: skip
+            {
+                "label": starts[0].label,
+                "task": description,
+                "settings": {},
+                "start": given,
+            }
+        ]
+        for k in picked[1:]:
+            answer = _coarse_answer(screened[k], s.nodes)
+            finals.append(
+                {"label": starts[k].label, "task": description,
+                 "settings": {} if answer is None else {"grid_continuation": False},
+                 "start": answer or _trajectory_dict(starts[k].trajectory)}
+            )  # fmt: skip
         finished = _run_all(finals, workers, executor)
         for k, outcome in zip(picked, finished, strict=True):
             record = _run_record(outcome)
@@ -410,8 +432,8 @@ def solve_starts(
     else:
         jobs = [
             {"label": st.label, "task": description, "settings": {},
-             "start": _trajectory_dict(st.trajectory)}
-            for st in starts
+             "start": _trajectory_dict(st.trajectory) if k else given}
+            for k, st in enumerate(starts)
         ]  # fmt: skip
         outcomes = _run_all(jobs, workers, executor)
         runs = [_run_record(o) for o in outcomes]
@@ -439,13 +461,19 @@ def solve_starts(
     return result
 
 
-def _coarse_answer(outcome: dict) -> dict | None:
+def _coarse_answer(outcome: dict, nodes: int) -> dict | None:
+    """A screened start's coarse answer on ``nodes`` nodes (:func:`loadcap.continuation.transfer`,
+    the scheme exact), or None when it has none worth starting from."""
+    from .continuation import transfer
+
     data = outcome.get("result")
-    if data is None or data["status"] == "infeasible":
+    if data is None or data["status"] != "converged":
         return None
-    return {k: np.asarray(data[k]) for k in ("t", "q", "v", "a")} | {
-        "scheme": data["task"]["solver"]["scheme"]
-    }
+    coarse = Trajectory(
+        *(np.asarray(data[k], dtype=float) for k in ("t", "q", "v", "a")),
+        str(data["task"]["solver"]["scheme"]),
+    )
+    return _trajectory_dict(transfer(coarse, nodes))
 
 
 def _pick(screened: list[dict], runs: list[dict], finish: int) -> list[int]:

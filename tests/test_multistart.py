@@ -148,7 +148,10 @@ def test_screening_finishes_the_default_start_and_records_the_coarse_optima(seed
     )
     assert sum(o["starts"] for o in starts["coarse_optima"]) == 4
     single = loadcap.solve(task)
-    assert result.payload_kg >= single.payload_kg * (1 - 1e-6)  # never worse than one start
+    # the default start is finished as one solve runs it: never worse, the same on a tie
+    assert result.payload_kg >= single.payload_kg
+    if result.starts["best"] == "default":
+        assert result.payload_kg == single.payload_kg
 
 
 def test_result_json_keeps_the_starts(seed, tmp_path):
@@ -196,3 +199,35 @@ def test_cli_starts_prints_one_line_per_start_and_the_optima(capsys):
     line = next(x for x in out.splitlines() if x.startswith("starts:"))
     assert "2;" in line and "distinct optima:" in line
     assert not math.isnan(float(line.split("distinct optima: ")[1].split(" kg")[0]))
+
+
+def test_second_pass_lifts_a_point_below_a_better_neighbour(seed):
+    """A duration sweep whose shortest point is made to hold a worse answer (as a warm chain
+    on a worse local optimum would): the second pass solves it again from the next longer
+    duration's answer, keeps the better one and says where it came from."""
+    from loadcap.sweeps import sweep_duration
+    from loadcap.sweeps.second_pass import second_pass
+
+    task = seed.with_settings(nodes=20, grid_continuation=False)
+    table = sweep_duration(task, [0.6, 0.65, 0.7], workers=1)
+    assert [r["status"] for r in table.rows] == ["converged"] * 3
+    first = [r["payload_kg"] for r in table.rows]
+    assert first[0] < first[1] < first[2]
+    table.rows[0]["payload_kg"] = 0.5 * first[0]  # a worse optimum, pretend
+    done = second_pass(table, task, workers=1)
+    assert done.solved >= 2 and done.improved >= 1 and done.rounds >= 1
+    row = table.rows[0]
+    assert row["payload_kg"] >= first[0] * (1 - 1e-3)  # its own optimum again, or better
+    assert row["warm_from"] == table.rows[1]["point"] and "second pass" in row["message"]
+    assert table.rows[2]["payload_kg"] == first[2]  # the longest has no neighbour above
+    assert f"{done.improved} points improved" in done.summary()
+
+
+def test_sweep_duration_second_pass_option(seed, capsys):
+    code = main(
+        ["sweep", "duration", str(SEED), "--from", "0.6", "--to", "0.65", "--steps", "2",
+         "--nodes", "15", "--workers", "1", "--second-pass", "--quiet"]
+    )  # fmt: skip
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert "second pass (from longer durations): 1 solves in 1 rounds" in out

@@ -35,6 +35,7 @@ def sweep_duration(
     task: Task,
     durations: Sequence[float],
     executor=None,
+    second_pass: bool = False,
     **options,
 ) -> SweepTable:
     """The largest payload of ``task`` for each motion time in ``durations``.
@@ -47,6 +48,10 @@ def sweep_duration(
         stretched to the new duration).
     executor : concurrent.futures.Executor or dask.distributed.Client, optional
         Default: a process pool over the cores.
+    second_pass : bool
+        Then solve every point again from the next longer duration's answer and keep the
+        better (:mod:`loadcap.sweeps.second_pass`; the table's ``second_pass`` says what it
+        did); the CSV of ``out`` is rewritten.
     **options
         ``workers``, ``warm_start``, ``anchor_every``, ``out``, ``resume``, ``retry_errors``,
         ``progress``, ``callback`` (see :func:`loadcap.sweeps.runner.run_sweep`), and any
@@ -58,7 +63,14 @@ def sweep_duration(
         Columns ``duration_s``, ``payload_kg``, ``status``, ... one row per duration.
     """
     task, run = _split(task, options)
-    return run_sweep(duration_spec(task, durations), executor, **run)
+    table = run_sweep(duration_spec(task, durations), executor, **run)
+    if second_pass:
+        from .second_pass import second_pass as reverse
+
+        table.second_pass = reverse(table, task, executor, run.get("workers"))
+        if run.get("out") is not None:
+            table.to_csv(run["out"])
+    return table
 
 
 _RUN_OPTIONS = {

@@ -101,6 +101,8 @@ class SweepTable:
         run (kept in memory only, for warm starts of later solves; not in the CSV).
     wall_time_s : float
         Wall-clock time of the sweep (NaN for a table read from a file).
+    second_pass : SecondPass or None
+        What the second pass of a duration sweep did (:mod:`loadcap.sweeps.second_pass`).
     """
 
     kind: str
@@ -110,6 +112,7 @@ class SweepTable:
     task_name: str = ""
     trajectories: dict = field(default_factory=dict, repr=False)
     wall_time_s: float = math.nan
+    second_pass: object = field(default=None, repr=False)
 
     # ------------------------------------------------------------------ access
     @property
