@@ -36,6 +36,7 @@ if TYPE_CHECKING:  # the names for type checkers and editors; at run time __geta
         SolverError,
     )
     from .feasibility import boundary_state_problems, is_feasible, shortest_feasible_duration
+    from .limits import DriveTrain, PowerLimit, RMSTorque, TorqueRate
     from .payload import Payload
     from .result import PayloadResult
     from .robot import JointLimits, Robot, load_robot
@@ -70,6 +71,10 @@ _EXPORTS: dict[str, str] = {
     "boundary_state_problems": "feasibility",
     "is_feasible": "feasibility",
     "shortest_feasible_duration": "feasibility",
+    "DriveTrain": "limits",
+    "PowerLimit": "limits",
+    "RMSTorque": "limits",
+    "TorqueRate": "limits",
     "Payload": "payload",
     "PayloadResult": "result",
     "JointLimits": "robot",
@@ -103,6 +108,7 @@ _SUBMODULES = frozenset(
         "errors",
         "feasibility",
         "ilp",
+        "limits",
         "lp",
         "payload",
         "result",
@@ -123,6 +129,7 @@ __all__ = [
     "ActuatorModel",
     "BoxActuators",
     "CarriedPayload",
+    "DriveTrain",
     "FrameNotFound",
     "InputError",
     "JointLimits",
@@ -132,12 +139,15 @@ __all__ = [
     "ModelError",
     "Payload",
     "PayloadResult",
+    "PowerLimit",
+    "RMSTorque",
     "Robot",
     "SolverError",
     "SolverSettings",
     "StaticPayloads",
     "SweepTable",
     "Task",
+    "TorqueRate",
     "Trajectory",
     "__version__",
     "actuators_from_dict",

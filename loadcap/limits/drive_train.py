@@ -129,6 +129,16 @@ class DriveTrain(ActuatorModel):
                         "deducted): a continuous rating cannot exceed the peak"
                     )
 
+    @classmethod
+    def build(cls, base: ActuatorModel, robot=None, **values) -> DriveTrain:
+        """A drive train from the task-file keys with their units, e.g.
+        ``DriveTrain.build(base, viscous_friction=[..], coulomb_friction=[..],
+        gear_ratio=[..], rotor_inertia=[..], max_torque_rate=[..], max_power=[..],
+        rms_torque=[..], rms_dwell_s=0.5)`` (N m s/rad, N m, -, kg m^2, N m/s, W, N m, s);
+        ``robot`` names the joints in messages and lends its URDF friction to ``"urdf"``.
+        """
+        return _drive_from_keys(base, values, robot)
+
     # ---------------------------------------------------------------- ActuatorModel
     @property
     def n(self) -> int:
@@ -230,15 +240,26 @@ def drive_train_from_dict(data: Mapping, robot=None) -> ActuatorModel:
         ``rms_dwell_s`` without ``rms_torque``, ``"urdf"`` without a robot.
     """
     from ..actuators import actuators_from_dict
-    from .power import PowerLimit
-    from .rms import RMSTorque
-    from .torque_rate import TorqueRate
 
     data = dict(data)
     drive = {k: data.pop(k) for k in DRIVE_KEYS if k in data}
     base = actuators_from_dict(data, robot)
     if not drive:
         return base
+    return _drive_from_keys(base, drive, robot)
+
+
+def _drive_from_keys(base: ActuatorModel, drive: dict, robot=None) -> DriveTrain:
+    """A :class:`DriveTrain` of ``base`` and the task-file keys ``drive``."""
+    from .power import PowerLimit
+    from .rms import RMSTorque
+    from .torque_rate import TorqueRate
+
+    unknown = sorted(set(drive) - set(DRIVE_KEYS))
+    if unknown:
+        raise InputError(
+            f"drive train: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(DRIVE_KEYS)}"
+        )
     n = base.n
     names = list(robot.joint_names) if robot is not None else None
 
