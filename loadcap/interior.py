@@ -48,9 +48,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from .eqp import BIG, build_eqp, lagrangian_hessian_columns, torque_multipliers
+from .kkt import KKTFactor, time_order
 from .trajectory import CheckPoints, Trajectory
 from .transcription import actuator_rows
 
@@ -71,6 +71,10 @@ MU0 = 1e-3
 MU_FACTOR = 0.1
 #: smallest regularisation (relative to the payload and the trust scales)
 DELTA_FLOOR = 1e-10
+#: a step whose fraction to the boundary is below this grows the regularisation tenfold
+#: (from at least 1e-8, at most DELTA_MAX)
+SHORT_STEP = 0.1
+DELTA_MAX = 1e-2
 #: fraction to the boundary
 TAU = 0.995
 #: largest first slack of a row the LP holds active with a negligible dual (limit use): the
@@ -78,6 +82,14 @@ TAU = 0.995
 PUSH = 1e-2
 #: a barrier problem is solved when its KKT error is within this factor of mu
 KKT_FACTOR = 10.0
+#: rows' infeasibility (limit use) that a barrier stage tolerates: a flat direction (a light
+#: wrist) drifts under the regularisation and leaves a curvature residual of this order
+PRIMAL_TOL = 1e-7
+#: the phase stops ("stalled") when STALL_STEPS steps raised the payload by less than
+#: STALL_GAIN of the payload scale (measured: a UR5 transfer whose last wrist is free drifts
+#: for 30 steps at 1e-7 of the payload a step)
+STALL_STEPS = 10
+STALL_GAIN = 1e-6
 #: multipliers are kept within this factor of the primal-dual centre ``mu / s``
 KAPPA_SIGMA = 1e10
 #: sufficient decrease of the barrier objective (Armijo)
@@ -100,8 +112,8 @@ class InteriorOutcome:
         Newton steps taken.
     ending : str
         How the phase ended: ``"converged"`` (``mu`` at its floor and the KKT error within
-        it), ``"out of steps"``, ``"out of time"``, ``"no acceptable step"``, ``"singular"``
-        or ``"start not interior"``.
+        it), ``"stalled"`` (see :func:`_stalled`), ``"out of steps"``, ``"out of time"``,
+        ``"no acceptable step"``, ``"singular"`` or ``"start not interior"``.
     trace : list of dict
         Per step: ``mu``, ``payload_kg``, ``alpha``, ``delta``, ``kkt``, ``time_s``.
     """
@@ -165,6 +177,8 @@ class InteriorPoint:
         )
         self.A = system.A.tocsr()
         self.b = system.b.copy()
+        plain = N == 1 + 3 * layout.nodes * layout.n  # m, q, v, a: the banded order applies
+        self.kkt_order = time_order(layout.nodes, layout.n, self.A) if plain else None
         self.grad_f = np.zeros(N)
         self.grad_f[0] = -1.0
         q_scale, v_scale, a_scale, m_scale = self.scales
@@ -251,31 +265,36 @@ class InteriorPoint:
             if time.perf_counter() - clock > time_limit_s:
                 ending = "out of time"
                 break
-            taken = self._step(it)
-            if taken is None:
-                ending = "singular" if it.alpha is None else "no acceptable step"
+            J, _, states, m = self.jacobian(it.d)
+            kkt = self._kkt_error(it, J)
+            solved = kkt <= KKT_FACTOR * it.mu / it.scale_m
+            if solved and it.mu <= floor:
+                ending = "converged"
                 break
-            kkt = taken
-            trace.append(
-                {
-                    "mu": it.mu,
-                    "payload_kg": float(self.x0[0] + it.d[0]),
-                    "alpha": it.alpha,
-                    "delta": it.delta,
-                    "kkt": kkt,
-                    "fraction": it.fraction,
-                    "infeasibility": float(np.max(it.s - it.s_true, initial=0.0)),
-                    "smin": float(np.min(it.s)),
-                    "time_s": time.perf_counter() - clock,
-                }
-            )
-            if kkt <= KKT_FACTOR * it.mu / it.scale_m:
-                if it.mu <= floor:
-                    ending = "converged"
-                    break
+            record = {"mu": it.mu, "kkt": kkt, "payload_kg": float(self.x0[0] + it.d[0])}
+            if solved:
                 it.mu = max(floor, MU_FACTOR * it.mu)
                 it.filter = []  # a new barrier problem: IPOPT resets the filter
-            it.delta = max(DELTA_FLOOR, it.delta / 3.0)
+            if not self._step(it, J, states, m):
+                ending = "singular" if it.alpha is None else "no acceptable step"
+                break
+            record.update(
+                alpha=it.alpha,
+                delta=it.delta,
+                fraction=it.fraction,
+                infeasibility=float(np.max(it.s - it.s_true, initial=0.0)),
+                time_s=time.perf_counter() - clock,
+            )
+            trace.append(record)
+            if it.mu < mu_start and _stalled(trace, it.scale_m):
+                ending = "stalled"
+                break
+            if it.fraction < SHORT_STEP:
+                # the slacks' boundary cut the step short: a direction the Hessian holds
+                # almost flat (a light wrist's rate) runs away; damp it, as a trust region
+                it.delta = min(DELTA_MAX, max(10.0 * it.delta, 1e-8))
+            else:
+                it.delta = max(DELTA_FLOOR, it.delta / 3.0)
         traj, m = self.trajectory_of(it.d)
         return InteriorOutcome(traj, m, len(trace), ending, trace)
 
@@ -309,10 +328,24 @@ class InteriorPoint:
         it.theta_min = 1e-4 * max(1.0, theta0)
         return it
 
-    def _step(self, it: _Iterate) -> float | None:
-        """One Newton step on the barrier problem from ``it`` (updated in place); returns
-        the KKT error of the barrier problem after it, None when no step was taken."""
-        J, lin, states, m = self.jacobian(it.d)
+    def _kkt_error(self, it: _Iterate, J) -> float:
+        """The barrier problem's KKT error at ``it`` (``J``: the rows' Jacobian there):
+        the largest of the scaled dual residual and complementarity (relative to the
+        payload scale) and the rows' infeasibility (limit use) above :data:`PRIMAL_TOL`."""
+        dual = self.grad_f + self.A.T @ it.y + J.T @ it.z
+        infeasibility = float(np.max(np.abs(it.s - it.s_true)))
+        return max(
+            float(np.max(np.abs(dual) * np.sqrt(1.0 / self.inv_scale2))) / it.scale_m,
+            float(np.max(np.abs(it.z * it.s - it.mu))) / it.scale_m,
+            # a row exceeded by PRIMAL_TOL of its limit costs that fraction of the payload
+            # in the closed form: below it, infeasibility does not hold a barrier stage back
+            infeasibility if infeasibility > PRIMAL_TOL else 0.0,
+        )
+
+    def _step(self, it: _Iterate, J, states, m: float) -> bool:
+        """One Newton step on the barrier problem from ``it`` (updated in place; ``J``,
+        ``states``, ``m``: the rows' Jacobian, the check-point states and the payload
+        there); False when no step was taken."""
         lam = torque_multipliers(
             it.z[: self.n_act], np.arange(self.n_act), self.n_act, self.ct, self.points.count
         )
@@ -325,26 +358,21 @@ class InteriorPoint:
         it.alpha = None
         solved = self._newton(W, rhs_x, rhs_y, it)
         if solved is None:
-            return None
+            return False
         dx, y_new, lu = solved
         ds = -c - J @ dx
         dz = it.mu / it.s - it.z - sigma * ds
         slope = float(self.grad_f @ dx - it.mu * np.sum(ds / it.s))
         if not self._line_search(it, dx, ds, slope, J, sigma, lu):
             it.alpha = 0.0
-            return None
+            return False
         alpha_z = _fraction_to_boundary(it.z, dz)
         z = it.z + alpha_z * dz
         # keep z within a factor KAPPA_SIGMA of the primal-dual centre (IPOPT's safeguard)
         centre = it.mu / it.s
         it.z = np.clip(z, centre / KAPPA_SIGMA, centre * KAPPA_SIGMA)
         it.y = y_new
-        dual = self.grad_f + self.A.T @ it.y + J.T @ it.z  # J of the step's start: an estimate
-        return max(
-            float(np.max(np.abs(dual) * np.sqrt(1.0 / self.inv_scale2))) / it.scale_m,
-            float(np.max(np.abs(it.z * it.s - it.mu))) / it.scale_m,
-            float(np.max(np.abs(it.s - it.s_true))),
-        )
+        return True
 
     def _newton(self, W, rhs_x, rhs_y, it: _Iterate):
         """Solve the reduced KKT system; grow ``delta`` until the step has positive
@@ -356,7 +384,7 @@ class InteriorPoint:
             W_reg = W + sp.diags(delta * it.scale_m * self.inv_scale2)
             K = sp.bmat([[W_reg, self.A.T], [self.A, -1e-12 * sp.identity(n_eq)]], format="csc")
             try:
-                lu = spla.splu(K, permc_spec="COLAMD")
+                lu = KKTFactor(K, self.kkt_order)
                 sol = lu.solve(np.concatenate([rhs_x, rhs_y]))
             except RuntimeError:
                 delta = max(10.0 * delta, 1e-6)
@@ -472,10 +500,23 @@ class _Iterate:
     fraction: float = 1.0
 
 
+def _stalled(trace: list, scale_m: float) -> bool:
+    """Whether the last :data:`STALL_STEPS` steps, all on one barrier problem (not the
+    first: it centres the start, lowering the payload), neither cut
+    its KKT error tenfold nor raised the payload by :data:`STALL_GAIN` of ``scale_m`` (kg):
+    a flat direction drifting under the regularisation, or a jammed active set; the LPs
+    take over from there."""
+    if len(trace) <= STALL_STEPS:
+        return False
+    first, last = trace[-1 - STALL_STEPS], trace[-1]
+    if first["mu"] != last["mu"] or last["kkt"] < 0.1 * first["kkt"]:
+        return False
+    return last["payload_kg"] - first["payload_kg"] < STALL_GAIN * scale_m
+
+
 def _fraction_to_boundary(x: np.ndarray, dx: np.ndarray) -> float:
     """Largest ``alpha <= 1`` with ``x + alpha dx >= (1 - TAU) x`` (``x > 0``)."""
     falling = dx < 0
     if not falling.any():
         return 1.0
     return float(min(1.0, np.min(-TAU * x[falling] / dx[falling])))
-

@@ -107,7 +107,7 @@ def test_seed_phase_rates(seed_phase):
     last = [t["kkt"] for t in next(st for st in reversed(stages) if len(st) >= 3)]
     tail = np.array(last[-3:])
     ratios = tail[1:] / tail[:-1]
-    assert np.all(ratios < 0.2), last
+    assert ratios[1] < ratios[0] and ratios[1] < 0.1 and ratios[0] < 0.5, last
     final = out.trace[-1]["payload_kg"]
     ends = np.array([stage[-1]["payload_kg"] for stage in stages[:-1]])
     errors = final - ends
