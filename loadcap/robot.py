@@ -169,15 +169,29 @@ class Robot:
             )
         if not self._continuous:
             return theta.copy()
+        plain_q, plain_v, cont_q, cont_v = self._index_maps()
         q = np.empty(self.model.nq)
-        for j in range(1, self.model.njoints):
-            jm = self.model.joints[j]
-            if jm.nq == 2:
-                q[jm.idx_q] = math.cos(theta[jm.idx_v])
-                q[jm.idx_q + 1] = math.sin(theta[jm.idx_v])
-            else:
-                q[jm.idx_q] = theta[jm.idx_v]
+        q[plain_q] = theta[plain_v]
+        q[cont_q] = np.cos(theta[cont_v])
+        q[cont_q + 1] = np.sin(theta[cont_v])
         return q
+
+    def _index_maps(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(q, v)`` indices of the one-coordinate joints and of the continuous ones
+        (cos at ``q``, sin at ``q + 1``), built once: the Hessian calls
+        :meth:`configuration` ~10^5 times a solve."""
+        maps = getattr(self, "_maps", None)
+        if maps is None:
+            joints = [self.model.joints[j] for j in range(1, self.model.njoints)]
+            plain = [(int(jm.idx_q), int(jm.idx_v)) for jm in joints if jm.nq == 1]
+            cont = [(int(jm.idx_q), int(jm.idx_v)) for jm in joints if jm.nq == 2]
+            maps = tuple(
+                np.array([pair[k] for pair in group], dtype=np.intp)
+                for group in (plain, cont)
+                for k in (0, 1)
+            )
+            self._maps = maps
+        return maps
 
     def coordinates(self, q: np.ndarray) -> np.ndarray:
         """Joint coordinates ``(n,)`` of a Pinocchio configuration ``q`` ``(nq,)``.
