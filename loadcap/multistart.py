@@ -497,15 +497,24 @@ def _pick(screened: list[dict], runs: list[dict], finish: int) -> list[int]:
 
 
 def starts_line(starts: dict) -> str:
-    """The summary's line: ``'starts:          8 (screened on 26 nodes); best from ...'``."""
+    """The summary's line: ``'starts:          8, screened on 26 nodes; best from ...'``."""
     if not starts:
         return ""
-    optima = "; ".join(
-        f"{o['payload_kg']:.4f} kg ({o['starts']} start{'s' if o['starts'] > 1 else ''})"
-        for o in starts.get("optima", [])
-    )
+
+    def groups(optima) -> str:
+        return "; ".join(
+            f"{o['payload_kg']:.4f} kg ({o['starts']} start{'s' if o['starts'] > 1 else ''})"
+            for o in optima
+        )
+
     screened = f", screened on {starts['coarse_nodes']} nodes" if starts.get("screened") else ""
+    coarse = (
+        f"; on the coarse grid: {groups(starts['coarse_optima'])}"
+        if starts.get("coarse_optima")
+        else ""
+    )
     return (
         f"starts:          {starts.get('count')}{screened}; best from {starts.get('best')!r}; "
-        f"distinct optima: {optima or 'none converged'} ({starts.get('time_s', 0.0):.1f} s)"
+        f"distinct optima: {groups(starts.get('optima', [])) or 'none converged'}{coarse} "
+        f"({starts.get('time_s', 0.0):.1f} s)"
     )

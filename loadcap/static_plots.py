@@ -143,7 +143,7 @@ def _map(result, Figure):
         ]
     cols = min(3, len(slices))
     rows = math.ceil(len(slices) / cols)
-    fig = Figure(figsize=(4.2 * cols + 1.2, 3.8 * rows))
+    fig = Figure(figsize=(4.2 * cols + 1.2, 3.8 * rows), layout="constrained")
     label_joints = len(result.grid[xa]) * len(result.grid[ya]) <= 400
     mesh = None
     for k, (value, points) in enumerate(slices):
