@@ -219,3 +219,18 @@ def test_seed_families_verified_and_costly():
     assert result.status == "converged", result.message
     assert result.verification["passed"]
     assert 0 < result.payload_kg < 86.47
+
+
+def test_power_envelope_in_the_figures():
+    # the torque envelope at each speed includes |tau_m qdot| <= P, exact in the sign
+    act = DriveTrain(BoxActuators([100.0], [10.0]), [2.0], [5.0], families=[PowerLimit([60.0], 1)])
+    v = np.array([[-4.0], [-0.5], [0.0], [0.5], [4.0]])
+    lo, hi = act.torque_bounds(v)
+    drive_hi = hi + 2.0 * v + 5.0 * np.sign(v)
+    drive_lo = lo + 2.0 * v + 5.0 * np.sign(v)
+    fast = np.abs(v[:, 0]) == 4.0
+    np.testing.assert_allclose(np.abs(drive_hi[fast] * v[fast]), 60.0)
+    np.testing.assert_allclose(np.abs(drive_lo[fast] * v[fast]), 60.0)
+    # slow, and at rest, the box (less the friction, on the sound side) is the envelope
+    assert hi[2, 0] == pytest.approx(95.0) and lo[2, 0] == pytest.approx(-95.0)
+    assert hi[3, 0] == pytest.approx(100.0 - 1.0 - 5.0)

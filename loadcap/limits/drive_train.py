@@ -170,10 +170,22 @@ class DriveTrain(ActuatorModel):
 
     def torque_bounds(self, qdot):
         """The base envelope shifted by the friction: ``tau`` such that ``tau_m`` is within it
-        for either sign of the Coulomb term."""
+        for either sign of the Coulomb term; with a power family also ``|tau_m qdot| <= P``
+        (a point-wise bound, exact in the sign: the envelope the figures draw)."""
+        from .power import PowerLimit
+
+        qdot = np.asarray(qdot, dtype=float)
         lo, hi = self.base.torque_bounds(qdot)
-        shift = self.viscous * np.asarray(qdot, dtype=float)
-        return lo - shift + self.coulomb, hi - shift - self.coulomb
+        shift = self.viscous * qdot
+        lo, hi = lo - shift + self.coulomb, hi - shift - self.coulomb
+        for fam in self.families:
+            if isinstance(fam, PowerLimit):
+                with np.errstate(divide="ignore"):
+                    cap = np.where(qdot != 0, fam.power / np.abs(qdot), np.inf)
+                friction = shift + self.coulomb * np.sign(qdot)
+                lo = np.maximum(lo, -cap - friction)
+                hi = np.minimum(hi, cap - friction)
+        return lo, hi
 
     def exact_usage(self, tau, qdot) -> np.ndarray:
         """Largest row use per joint with the sign of the rate (see
