@@ -30,6 +30,15 @@ finished, and as one solve runs it (from its own start, with its own continuatio
 answer is never worse than one start's, and on a tie it is the same answer.  A coarse
 solve of the seed task takes about an eighth of a full one (0.4-0.7 s against 4.4 s).
 
+Why the default is one start: in ``benchmarks/design.py`` (``benchmarks/results/design.md``)
+the best of 4 full solves beat the default start by more than 0.1 % on 1 of 11 tasks (the
+seed task and 9 property-test tasks: random seed-arm motions and random chains), the seed
+task under the experimental ``step_damping`` (85.15 -> 86.47 kg), at 2-3 times the wall time
+on 2 cores; with the default settings every start of the seed task reaches 86.47 kg.
+
+Inside a worker process of a pool (a sweep's point whose task asks for several starts) the
+starts run one after the other in that process rather than on a pool of its own.
+
 The answer is the best converged result (else the best feasible one); its
 :attr:`~loadcap.result.PayloadResult.starts` holds ``count``, ``screened``, ``best`` (the
 label of the start that found it), ``optima`` (distinct payloads within
@@ -221,8 +230,12 @@ def solve_start(job: dict) -> dict:
 
 def _run_all(jobs: list[dict], workers: int | None, executor=None) -> list[dict]:
     """Run ``jobs`` on the pool; the outcomes in the order of ``jobs``."""
+    import multiprocessing
+
     from .sweeps.runner import backend_of
 
+    if executor is None and workers is None and multiprocessing.parent_process() is not None:
+        workers = 1  # already a pool's worker: no pool inside a pool
     backend = backend_of(executor, workers, len(jobs))
     futures: dict = {}
     try:

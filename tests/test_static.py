@@ -84,7 +84,8 @@ def test_closed_form_matches_jacobian_transpose_reference(path):
 
 def test_com_offset_changes_the_answer_as_the_reference_says():
     """The mass sits at the tool frame plus its offset: moving it 0.2 m along the tool
-    frame's y axis (towards the base here) changes the payload of a UR5 pose, by the reference's amount."""
+    frame's y axis (towards the base here) changes the payload of a UR5 pose, by the
+    reference's amount."""
     robot = loadcap.load_robot("ur5", "tool0")
     q = np.radians([0, -30, 30, -90, -90, 0])
     at_origin = static_payload(robot, q)
