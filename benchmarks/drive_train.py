@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -24,18 +25,9 @@ import loadcap
 from loadcap.limits import PowerLimit, RMSTorque, TorqueRate
 from loadcap.limits.drive_train import DriveTrain
 
-try:
-    from _common import SEED_TASK, UR5_TASK, Column, Report, command, fmt_g, parse_args
-except ImportError:  # imported as benchmarks.drive_train
-    from benchmarks._common import (
-        SEED_TASK,
-        UR5_TASK,
-        Column,
-        Report,
-        command,
-        fmt_g,
-        parse_args,
-    )
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _common import SEED_TASK, UR5_TASK, Column, Report, command, fmt_g, parse_args  # noqa: E402
 
 #: per task: the drive-train values of each family (units in the keys' names)
 FAMILIES = {

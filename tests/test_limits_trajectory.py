@@ -234,3 +234,38 @@ def test_power_envelope_in_the_figures():
     # slow, and at rest, the box (less the friction, on the sound side) is the envelope
     assert hi[2, 0] == pytest.approx(95.0) and lo[2, 0] == pytest.approx(-95.0)
     assert hi[3, 0] == pytest.approx(100.0 - 1.0 - 5.0)
+
+
+def test_families_in_a_task_file_round_trip(tmp_path):
+    text = SEED_TASK.read_text().replace(
+        "no_load_speed = [3.0, 3.0, 4.0]         # rad/s",
+        "no_load_speed = [3.0, 3.0, 4.0]\nmax_torque_rate = [10000, 20000, 8000]\n"
+        "max_power = 500.0\nrms_torque = [300, 600, 240]\nrms_dwell_s = 0.5",
+    )
+    text = text.replace('urdf = "yang3dof.urdf"', f'urdf = "{ROOT / "robots" / "yang3dof.urdf"}"')
+    path = tmp_path / "families.toml"
+    path.write_text(text)
+    task = loadcap.load_task(path)
+    names = [f.name for f in task.actuators.trajectory_limits]
+    assert names == ["max_torque_rate", "max_power", "rms_torque"]
+    np.testing.assert_allclose(task.actuators.trajectory_limits[1].limit, [500.0] * 3)
+    assert task.actuators.trajectory_limits[2].dwell_s == 0.5
+    again = loadcap.task_from_dict(task.to_dict())
+    assert again.actuators.to_dict() == task.actuators.to_dict()
+    assert not again.settings.interior_point
+
+
+@pytest.mark.slow
+def test_drive_train_benchmark_quick(tmp_path, capsys):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "benchmark_drive_train", ROOT / "benchmarks" / "drive_train.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    module.main(["--quick", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert "| seed | off |" in out and "| seed | all |" in out
+    assert (tmp_path / "drive_train-quick.md").is_file()
+    assert (tmp_path / "drive_train-quick.csv").is_file()
