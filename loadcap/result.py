@@ -366,6 +366,12 @@ class PayloadResult:
                     f"{v['dense_factor']}x denser grid {v['dense_use_max']:.4f} "
                     f"(accepted up to {1 + tol.get('dense', math.nan):.4f})"
                 )
+            families = (v.get("dense_worst") or {}).get("families") or {}
+            if families:  # a drive train's torque rate, power, RMS (loadcap.limits)
+                lines.append(
+                    "  drive-train limits on the dense grid: "
+                    + ", ".join(f"{k} {d['use']:.4f} ({d['joint']})" for k, d in families.items())
+                )
             sim = v.get("simulation") or {}
             if sim.get("position_defect_max") is not None:
                 pw, vw = sim.get("position_worst") or {}, sim.get("velocity_worst") or {}

@@ -219,6 +219,9 @@ def test_seed_families_verified_and_costly():
     assert result.status == "converged", result.message
     assert result.verification["passed"]
     assert 0 < result.payload_kg < 86.47
+    # the summary shows each family's use on the dense grid
+    line = [x for x in result.summary().splitlines() if "drive-train limits" in x]
+    assert line and "max_torque_rate" in line[0] and "max_power" in line[0]
 
 
 def test_power_envelope_in_the_figures():
