@@ -169,6 +169,25 @@ class Task:
                     f"{what} of joint {self.robot.joint_names[i]!r} ({vel[i]:.4g}) exceeds the "
                     "actuators' speed limit"
                 )
+        self._check_rms_at_rest()
+
+    def _check_rms_at_rest(self) -> None:
+        """An RMS rating with a dwell at rest must allow holding still at the two ends."""
+        from .limits.rms import RMSTorque
+
+        families = getattr(self.actuators, "trajectory_limits", None) or []
+        rms = [f for f in families if isinstance(f, RMSTorque) and f.dwell_s > 0]
+        if not rms or np.any(self.start_velocity) or np.any(self.goal_velocity):
+            return
+        from .dynamics.pinocchio_ import PinocchioDynamics
+
+        zero = np.zeros((2, self.n))
+        tau_r, w = PinocchioDynamics(self.robot, self.payload).split(
+            np.stack([self.start, self.goal]), zero, zero
+        )
+        holds = ((tau_r[0], w[0]), (tau_r[1], w[1]))
+        for fam in rms:
+            fam.check_at_rest(holds, self.duration, self.actuators.coulomb, self.robot.joint_names)
 
     @property
     def n(self) -> int:

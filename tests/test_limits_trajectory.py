@@ -272,3 +272,33 @@ def test_drive_train_benchmark_quick(tmp_path, capsys):
     assert "| seed | off |" in out and "| seed | all |" in out
     assert (tmp_path / "drive_train-quick.md").is_file()
     assert (tmp_path / "drive_train-quick.csv").is_file()
+
+
+def test_rms_below_the_holding_torque_of_the_dwell_is_refused():
+    task = loadcap.load_task(SEED_TASK)
+    # joint 3 holds 3.7 + 1.7 m N m still at the start and 7.4 + 3.4 m at the goal (m the
+    # payload, kg): over a 5 s dwell in a 5.65 s cycle that is at least 5.47 N m RMS (m = 0)
+    act = DriveTrain(
+        task.actuators,
+        families=[RMSTorque([300.0, 600.0, 5.0], 3, dwell_s=5.0)],
+        joint_names=task.robot.joint_names,
+    )
+    with pytest.raises(
+        loadcap.InputError, match=r"rms_torque of joint 'joint3' \(5 N m\).*5\.47\d* N m RMS"
+    ):
+        loadcap.Task(
+            robot=task.robot,
+            actuators=act,
+            start=task.start,
+            goal=task.goal,
+            duration=task.duration,
+        )
+    # 5.5 N m passes; without the dwell the motion alone is the solver's to judge
+    act = DriveTrain(task.actuators, families=[RMSTorque([300.0, 600.0, 5.5], 3, dwell_s=5.0)])
+    loadcap.Task(
+        robot=task.robot, actuators=act, start=task.start, goal=task.goal, duration=task.duration
+    )
+    act = DriveTrain(task.actuators, families=[RMSTorque([300.0, 600.0, 5.0], 3)])
+    loadcap.Task(
+        robot=task.robot, actuators=act, start=task.start, goal=task.goal, duration=task.duration
+    )

@@ -72,6 +72,44 @@ class RMSTorque(TrajectoryLimit):
             d["rms_dwell_s"] = self.dwell_s
         return d
 
+    def check_at_rest(self, holds, duration: float, coulomb, joint_names=None) -> None:
+        """Refuse a rating that holding still during the dwell alone exceeds, whatever the
+        payload: ``min over m >= 0`` of the dwell's share of ``RMS^2`` above ``rms^2``.
+
+        Parameters
+        ----------
+        holds : ((n,), (n,)) pairs
+            ``(tau_robot, w)`` of holding still at the start and at the goal.
+        duration : float, s
+            The motion's ``t_f``.
+        coulomb : (n,) array, N m
+
+        Raises
+        ------
+        InputError
+            Naming the joint, its rating and the RMS that holding needs.
+        """
+        from ..errors import InputError
+
+        if self.dwell_s <= 0:
+            return
+        share = self.dwell_s / 2 / (duration + self.dwell_s)
+        for i, rating in enumerate(self.rms):
+
+            def f(m, i=i):
+                return share * sum((abs(tau[i] + m * w[i]) + coulomb[i]) ** 2 for tau, w in holds)
+
+            best = minimize_scalar(f, bounds=(0.0, 1e6), method="bounded")
+            least = min(float(best.fun), f(0.0))
+            if least > rating**2 * (1 + 1e-9):
+                name = joint_names[i] if joint_names else f"{i + 1}"
+                raise InputError(
+                    f"rms_torque of joint {name!r} ({rating:.4g} N m) is below what holding the "
+                    f"arm still during the {self.dwell_s:g} s dwell needs alone "
+                    f"({np.sqrt(least):.4g} N m RMS over the cycle, with any payload); raise "
+                    "it or shorten rms_dwell_s"
+                )
+
     # ---------------------------------------------------------------- the mean square
     def _parts(self, state: DriveState):
         """Samples of the mean square: weights ``(S,)`` (s over the cycle time), smooth torque
