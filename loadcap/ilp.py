@@ -73,6 +73,11 @@ from .status import Status
 from .trajectory import CheckPoints, Trajectory, check_points, integrate, project_to_goal
 from .transcription import Boundary, Layout, TrustRegion, build_lp
 
+#: the interior-point phase also starts after this many accepted payload LPs, whatever
+#: their gain (measured: a UR10 transfer whose LPs gain ~1 % each reached the phase after 100
+#: LPs, which then finished in 30 Newton steps)
+INTERIOR_AFTER_LPS = 10
+
 
 @dataclass
 class Iterate:
@@ -641,7 +646,10 @@ class PayloadILP:
         small = step.accepted and step.actual < s.interior_trigger * max(
             1.0, loop.current.payload_kg
         )
-        return loop.payload_lps >= 3 and (small or step.stationary)
+        # LPs that keep gaining a few per cent each, trust-limited, on a curved ridge (a
+        # near-critical UR10 transfer: 100 LPs at ~1 % each) are as much a cue as one small gain
+        slow = loop.payload_lps >= INTERIOR_AFTER_LPS
+        return loop.payload_lps >= 3 and (small or step.stationary or slow)
 
     def _interior_phase(self, loop: _Loop, step: _Step, time_left_s: float) -> None:
         """The interior-point phase from the current iterate (:mod:`loadcap.interior`);
