@@ -154,6 +154,16 @@ def test_cli_robots_imports_no_plotting_and_no_solver():
     assert not imported & {"matplotlib", "scipy", "qpsolvers", "yourdfpy", "trimesh", "dask"}
 
 
+
+def test_loading_a_task_imports_no_optimiser_plotting_or_mesh_stack():
+    """Loading a task (the solver's modules, the limit families) needs scipy.sparse, not
+    scipy.optimize (0.6 s), nor the plotting or URDF mesh stacks."""
+    seen = fresh("import loadcap.task, loadcap.solve, loadcap.limits", heavy=("scipy", *HEAVY))
+    assert "scipy.sparse" in seen["heavy"]  # the report can see scipy's submodules
+    assert "scipy.optimize" not in seen["heavy"]
+    top = {m.split(".")[0] for m in seen["heavy"]}
+    assert not top & {"matplotlib", "yourdfpy", "trimesh", "dask"}
+
 def test_cli_functions_that_use_numpy_import_it():
     """cli.py imports numpy only under TYPE_CHECKING: a function using ``np`` imports it."""
     tree = ast.parse((ROOT / "loadcap" / "cli.py").read_text())

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.optimize import brentq, minimize_scalar
 
 from .base import (
     DriveState,
@@ -99,6 +98,8 @@ class RMSTorque(TrajectoryLimit):
             def f(m, i=i):
                 return share * sum((abs(tau[i] + m * w[i]) + coulomb[i]) ** 2 for tau, w in holds)
 
+            from scipy.optimize import minimize_scalar  # 0.6 s to import: only when used
+
             best = minimize_scalar(f, bounds=(0.0, 1e6), method="bounded")
             least = min(float(best.fun), f(0.0))
             if least > rating**2 * (1 + 1e-9):
@@ -171,6 +172,8 @@ class RMSTorque(TrajectoryLimit):
             if not np.any(x_w[:, i] != 0):
                 g[:, i] = f(0.0) / cap
                 continue
+            from scipy.optimize import brentq, minimize_scalar  # only when used
+
             best = minimize_scalar(f)
             m_best, f_best = float(best.x), float(best.fun)
             if f_best > cap:
