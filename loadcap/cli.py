@@ -14,6 +14,10 @@ Subcommands
     Progress (one line per LP) goes to stderr, the summary to stdout.
 ``loadcap plot RESULT.json --out DIR [--svg]``
     Figures of a result file.
+``loadcap size TASK.toml --payload KG [--per-joint [--weights W,...]]``
+    Actuator sizing (:mod:`loadcap.sizing`): the smallest scale of the rated torques that
+    carries the payload, its motion and verification; ``--per-joint``: then the per-joint
+    peak torques minimising ``sum w_i T_i`` from that motion.  Exit 1 when not converged.
 ``loadcap robots``
     The example-robot-data names ``--robot`` and ``[robot] name`` accept; floating-base
     robots (refused) and loaders that name another robot's URDF are marked.
@@ -1081,6 +1085,57 @@ def parse_static_grid(items: Sequence[str]) -> dict:
     return grid
 
 
+def cmd_size(args) -> int:
+    """``loadcap size``: uniform sizing, then (``--per-joint``) per-joint peak torques."""
+    import json
+
+    from .sizing import size_joints, size_uniform
+    from .task import load_task
+    from .trajectory import Trajectory
+
+    if args.out is not None:
+        _check_out_path(args.out)
+    _not_a_urdf(args.task, "sweep")  # the same advice: a task file naming the URDF
+    task = load_task(args.task)
+    overrides = {
+        key: value
+        for key, value in (("nodes", args.nodes), ("ends", args.ends), ("lp_solver", args.solver))
+        if value is not None
+    }
+    if overrides:
+        task = task.with_settings(**overrides)
+    weights = None
+    if args.weights is not None:
+        if not args.per_joint:
+            raise InputError("--weights belongs to --per-joint (the per-joint peak torques)")
+        weights = parse_vector(args.weights, "--weights")
+    if args.per_joint:  # bad weights are refused before any solve
+        from .sizing.peak import check_weights
+
+        check_weights(weights, task.n, task.robot.joint_names)
+    say = None if args.quiet else _err
+    uniform = size_uniform(task, args.payload, rtol=args.rtol, max_solves=args.max_solves,
+                           progress=say)  # fmt: skip
+    print(uniform.summary(), flush=True)
+    out = {"uniform": uniform.to_dict()}
+    ok = uniform.status == "converged"
+    if args.per_joint and uniform.result is not None and uniform.status != "not_found":
+        r = uniform.result
+        start = Trajectory(r.t, r.q, r.v, r.a, task.settings.scheme)
+        joints = size_joints(task, args.payload, weights, initial=start)
+        print(joints.summary(), flush=True)
+        out["per_joint"] = joints.to_dict()
+        ok = ok and joints.status == "converged"
+    if args.out is not None:
+        try:
+            Path(args.out).write_text(json.dumps(out, indent=1, allow_nan=False))
+        except OSError as exc:
+            raise InputError(f"--out: cannot write {args.out!r}: {exc.strerror}") from None
+        if not args.quiet:
+            _err(f"result written to {args.out}")
+    return EXIT_OK if ok else EXIT_NOT_SUCCESS
+
+
 def cmd_static(args) -> int:
     from .static import static_map, static_payload
 
@@ -1413,6 +1468,31 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--plot", metavar="DIR", help="write the figure (PNG) into DIR")
     o.add_argument("--quiet", action="store_true", help="only the summary line on stdout")
     p.set_defaults(func=cmd_static)
+
+    p = sub.add_parser(
+        "size",
+        help="actuator sizing: the smallest motor torques that carry a payload over the motion",
+        description="The smallest scale of the rated torques (box: effort; linear: stall "
+        "torque and slope, no-load speed kept) at which the arm carries --payload over the "
+        "task's motion, with that motion and its verification; --per-joint: then the "
+        "per-joint peak torques T_i minimising sum w_i T_i from that motion. Exit 1 when not "
+        "converged.",
+        allow_abbrev=False,
+    )
+    p.add_argument("task", metavar="TASK.toml", help="task file (box or linear actuators)")
+    p.add_argument("--payload", type=float, required=True, metavar="KG", help="payload, kg")
+    p.add_argument("--per-joint", action="store_true", help="also per-joint peak torques")
+    p.add_argument("--weights", metavar="W,...", help="per-joint weights w_i >= 0 (default 1)")
+    g = p.add_argument_group("settings")
+    g.add_argument("--nodes", type=int, help=f"time points, 2 to {MAX_NODES}")
+    g.add_argument("--ends", choices=ENDS, help=ends_help)
+    g.add_argument("--solver", metavar="NAME", help="LP back-end: clarabel (default), highs, ...")
+    g.add_argument("--rtol", type=float, default=1e-3, help="relative tolerance (1e-3)")
+    g.add_argument("--max-solves", type=int, default=12, metavar="N", help="largest solves (12)")
+    o = p.add_argument_group("output")
+    o.add_argument("--out", metavar="FILE.json", help="write the answers as JSON")
+    o.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(func=cmd_size)
     return parser
 
 

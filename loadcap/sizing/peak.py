@@ -152,10 +152,10 @@ class JointSizing:
     joint_names: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
-        out = {}
-        for key, value in self.__dict__.items():
-            out[key] = value.tolist() if isinstance(value, np.ndarray) else value
-        return out
+        """Plain data (arrays as lists, non-finite numbers as None)."""
+        from ..verify import _clean
+
+        return _clean(dict(self.__dict__))
 
     def summary(self) -> str:
         per = ", ".join(

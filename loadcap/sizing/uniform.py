@@ -156,28 +156,32 @@ class UniformSizing:
         return {} if self.result is None else dict(self.result.verification)
 
     def to_dict(self) -> dict:
-        """Plain data (the answer's solve as :meth:`PayloadResult.to_dict`)."""
-        return {
-            "status": self.status,
-            "message": self.message,
-            "payload_kg": self.payload_kg,
-            "scale": None if math.isnan(self.scale) else self.scale,
-            "rated_torque": self.rated_torque.tolist(),
-            "torque": self.torque.tolist(),
-            "scaled_terms": self.scaled_terms,
-            "lower_scale": self.lower_scale,
-            "holding_scale": self.holding_scale,
-            "holding_joint": self.holding_joint,
-            "speed_use": self.speed_use,
-            "solves": self.solves,
-            "evaluations": [e.to_dict() for e in self.evaluations],
-            "dense_use_at_payload": None
-            if math.isnan(self.dense_use_at_payload)
-            else self.dense_use_at_payload,
-            "time_s": self.time_s,
-            "joint_names": list(self.joint_names),
-            "result": None if self.result is None else self.result.to_dict(),
-        }
+        """Plain data (the answer's solve as :meth:`PayloadResult.to_dict`; NaN as None)."""
+        from ..verify import _clean
+
+        return _clean(
+            {
+                "status": self.status,
+                "message": self.message,
+                "payload_kg": self.payload_kg,
+                "scale": None if math.isnan(self.scale) else self.scale,
+                "rated_torque": self.rated_torque.tolist(),
+                "torque": self.torque.tolist(),
+                "scaled_terms": self.scaled_terms,
+                "lower_scale": self.lower_scale,
+                "holding_scale": self.holding_scale,
+                "holding_joint": self.holding_joint,
+                "speed_use": self.speed_use,
+                "solves": self.solves,
+                "evaluations": [e.to_dict() for e in self.evaluations],
+                "dense_use_at_payload": None
+                if math.isnan(self.dense_use_at_payload)
+                else self.dense_use_at_payload,
+                "time_s": self.time_s,
+                "joint_names": list(self.joint_names),
+                "result": None if self.result is None else self.result.to_dict(),
+            }
+        )
 
     def summary(self) -> str:
         """A few lines: scale, torques per joint, bracket, solves, verification."""
