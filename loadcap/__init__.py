@@ -41,6 +41,7 @@ if TYPE_CHECKING:  # the names for type checkers and editors; at run time __geta
     from .result import PayloadResult
     from .robot import JointLimits, Robot, load_robot
     from .settings import SolverSettings
+    from .sizing import JointSizing, UniformSizing, size_joints, size_uniform
     from .solve import solve
     from .static import StaticPayloads, static_map, static_payload
     from .sweeps import (
@@ -81,6 +82,10 @@ _EXPORTS: dict[str, str] = {
     "Robot": "robot",
     "load_robot": "robot",
     "SolverSettings": "settings",
+    "JointSizing": "sizing",
+    "UniformSizing": "sizing",
+    "size_joints": "sizing",
+    "size_uniform": "sizing",
     "solve": "solve",
     "StaticPayloads": "static",
     "static_map": "static",
@@ -114,6 +119,7 @@ _SUBMODULES = frozenset(
         "result",
         "robot",
         "settings",
+        "sizing",
         "solve",
         "static",
         "sweeps",
@@ -133,6 +139,7 @@ __all__ = [
     "FrameNotFound",
     "InputError",
     "JointLimits",
+    "JointSizing",
     "LimitError",
     "LinearTorqueSpeed",
     "LoadcapError",
@@ -149,6 +156,7 @@ __all__ = [
     "Task",
     "TorqueRate",
     "Trajectory",
+    "UniformSizing",
     "__version__",
     "actuators_from_dict",
     "boundary_state_problems",
@@ -160,6 +168,8 @@ __all__ = [
     "quintic",
     "shortest_duration",
     "shortest_feasible_duration",
+    "size_joints",
+    "size_uniform",
     "solve",
     "static_map",
     "static_payload",

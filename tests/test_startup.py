@@ -80,6 +80,11 @@ PUBLIC = {
     "StaticPayloads",
     "static_map",
     "static_payload",
+    # added since: actuator sizing (issue 12)
+    "JointSizing",
+    "UniformSizing",
+    "size_joints",
+    "size_uniform",
 }
 
 REPORT = """
@@ -135,6 +140,7 @@ assert {expect!r} in out.getvalue(), out.getvalue()
         (["plot", "--help"], "RESULT.json"),
         (["sweep", "goals", "--help"], "--grid"),
         (["static", "--help"], "--poses-deg"),
+        (["size", "--help"], "--per-joint"),
     ],
 )
 def test_cli_help_imports_nothing_heavy(argv, expect):
