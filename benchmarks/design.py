@@ -29,6 +29,15 @@ Second pass
     ``benchmarks/sweep.py``, classic ends, 30 nodes, at most 150 LPs a point, anchors every 8
     points), then :func:`loadcap.sweeps.second_pass.second_pass` on it.
 
+Actuator sizing
+    :func:`loadcap.size_uniform` on the seed task (100 kg, above the 86.47 kg its rated motors
+    carry, and 40 kg below) and on the UR5 task (10 kg and 30 kg; its rated motors carry
+    23.01 kg, capped by holding at the goal), each warm-started (the default) and cold
+    (``warm_start=False``) in the same run; then :func:`loadcap.size_joints` (unit
+    weights) from each uniform answer's motion.  Reported: the scale, the solves, the
+    time, the verification, the per-joint peaks against the uniform torques.
+    ``python benchmarks/design.py --only sizing`` runs this section alone.
+
 ``--quick``: a 5 x 4 grid, the seed task at 20 nodes with 2 starts, one property task, three
 durations at 15 nodes.
 Run ``python benchmarks/design.py [--quick] [--out DIR]`` from the repository root.
@@ -426,8 +435,116 @@ def second_pass_part(report: Report, quick: bool, figures: Path) -> None:
     fig.savefig(figures / "second_pass.png", dpi=120, bbox_inches="tight")
 
 
+def sizing_part(report: Report, quick: bool) -> None:
+    """Uniform sizing warm and cold, then per-joint peaks from its motion."""
+    import loadcap
+    from loadcap.sizing import size_joints, size_uniform
+    from loadcap.trajectory import Trajectory
+
+    cases = [(SEED_TASK, "seed task", 100.0, {}), (SEED_TASK, "seed task", 40.0, {}),
+             (UR5_TASK, "UR5 task", 10.0, {}), (UR5_TASK, "UR5 task", 30.0, {})]  # fmt: skip
+    if quick:
+        cases = [(SEED_TASK, "seed task", 100.0, {"nodes": 20})]
+    rows = []
+    for path, name, payload, settings in cases:
+        task = loadcap.load_task(path).with_settings(**settings)
+        for warm in (True, False):
+            clock = time.perf_counter()
+            u = size_uniform(task, payload, warm_start=warm)
+            wall = time.perf_counter() - clock
+            row = {
+                "task": f"{name} ({task.settings.nodes} nodes)",
+                "payload_kg": payload,
+                "start": "warm" if warm else "cold",
+                "status": u.status,
+                "scale": u.scale,
+                "holding_scale": u.holding_scale,
+                "solves": u.solves,
+                "time_s": wall,
+                "carried_kg": u.result.payload_kg if u.result is not None else math.nan,
+                "verified": "yes" if u.verification.get("passed") else "no",
+                "torques": ", ".join(f"{t:.4g}" for t in u.torque),
+                "per_joint": "",
+            }
+            if warm and u.result is not None and u.status != "not_found":
+                r = u.result
+                start = Trajectory(r.t, r.q, r.v, r.a, task.settings.scheme)
+                clock = time.perf_counter()
+                j = size_joints(task, payload, initial=start)
+                row["per_joint"] = ", ".join(f"{t:.4g}" for t in j.peak_torque)
+                row["per_joint_sum"] = j.objective
+                row["uniform_sum"] = float(np.sum(u.torque))
+                row["per_joint_status"] = (
+                    f"{j.status}, {j.iterations} LPs, {time.perf_counter() - clock:.1f} s, "
+                    f"dense {j.verification.get('dense_use_max', math.nan):.4f}"
+                )
+            rows.append(row)
+            print(f"  {row['task']} {payload:g} kg {row['start']}: scale {u.scale:.5g}, "
+                  f"{u.solves} solves, {wall:.1f} s", flush=True)  # fmt: skip
+    report.add("## Actuator sizing: the smallest scale of the rated torques, per-joint peaks")
+    report.add()
+    report.table(
+        [
+            Column("task", "task"),
+            Column("payload (kg)", "payload_kg", "{:g}"),
+            Column("start", "start"),
+            Column("status", "status"),
+            Column("scale", "scale", "{:.5f}"),
+            Column("holding bound", "holding_scale", "{:.5f}"),
+            Column("solves", "solves"),
+            Column("time (s)", "time_s", "{:.1f}"),
+            Column("carried (kg)", "carried_kg", "{:.4f}"),
+            Column("verified", "verified"),
+            Column("torques s x rated (N m)", "torques"),
+        ],
+        rows,
+        "sizing",
+        csv_keys=[
+            "task",
+            "payload_kg",
+            "start",
+            "status",
+            "scale",
+            "holding_scale",
+            "solves",
+            "time_s",
+            "carried_kg",
+            "verified",
+            "torques",
+        ],  # fmt: skip
+    )
+    report.add()
+    per = [r for r in rows if r["per_joint"]]
+    report.table(
+        [
+            Column("task", "task"),
+            Column("payload (kg)", "payload_kg", "{:g}"),
+            Column("per-joint peaks (N m)", "per_joint"),
+            Column("sum (N m)", "per_joint_sum", "{:.1f}"),
+            Column("uniform sum (N m)", "uniform_sum", "{:.1f}"),
+            Column("run", "per_joint_status"),
+        ],
+        per,
+        "sizing-per-joint",
+    )
+    report.add()
+
+
 def main(argv=None) -> None:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    only = None
+    if "--only" in argv:  # one section alone: --only sizing
+        k = argv.index("--only")
+        only = argv[k + 1] if k + 1 < len(argv) else ""
+        if only != "sizing":
+            raise SystemExit("--only: the section that runs alone is 'sizing'")
+        del argv[k : k + 2]
     args = parse_args(__doc__.splitlines()[0], argv)
+    if only == "sizing":
+        report = Report("design-sizing", args.out, args.quick)
+        sizing_part(report, args.quick)
+        report.finish(command("design.py", [*argv, "--only", "sizing"]))
+        return
     report = Report("design", args.out, args.quick)
     figures = Path(args.out) / ("design-quick_figures" if args.quick else "design_figures")
     report.add("# Design questions: static workspace map, several starts (issue 12)")
@@ -435,6 +552,7 @@ def main(argv=None) -> None:
     static_part(report, args.quick, figures)
     starts_part(report, args.quick, figures)
     second_pass_part(report, args.quick, figures)
+    sizing_part(report, args.quick)
     report.finish(command("design.py", argv))
 
 
