@@ -89,6 +89,8 @@ class GridRun:
     verification: dict = field(default_factory=dict)
     #: how many subproblems the solve had recorded before this grid's first
     first_record: int = 0
+    #: check points inside the intervals, added where a dense check found an excess
+    check_points_added: int = 0
 
     @property
     def subproblems(self) -> int:
@@ -110,6 +112,8 @@ class GridRun:
             "status": self.status,
             "time_s": self.time_s,
         }
+        if self.check_points_added:
+            data["check_points_added"] = self.check_points_added
         data.update(self.verification)
         return data
 
@@ -132,7 +136,19 @@ class GridSolver(Protocol):
     def __call__(
         self, nodes: int, start: Trajectory, purpose: str, settings: SolverSettings
     ) -> GridRun:
-        """The loop on a grid of ``nodes`` nodes from ``start``, with ``settings``."""
+        """The loop on a grid of ``nodes`` nodes from ``start``, with ``settings``; with
+        the check points :meth:`add_check_points` added on that grid."""
+        ...
+
+    def excess_times(self, run: GridRun, tolerance_range: float) -> np.ndarray:
+        """Times (s) inside ``run``'s intervals where its answer exceeds a limit on the dense
+        grid by more than half the dense tolerance, or a range by half ``tolerance_range``:
+        per such interval, its dense point of largest excess."""
+        ...
+
+    def add_check_points(self, nodes: int, times: np.ndarray) -> int:
+        """Enforce the limits at ``times`` (s) too on grids of ``nodes`` nodes and finer;
+        returns how many such points the grid of ``nodes`` nodes now has."""
         ...
 
 
@@ -380,27 +396,44 @@ def refine_until_verified(
     on the last.
     """
     refinements = 0
+    point_rounds = 0
     first_reasons = list(verdict.check.reasons) if verdict.check is not None else []
     while (
         verdict.status == "unverified"
         and verdict.check is not None
         and refinable(verdict.check, tolerance_range, settings)
     ):
-        finer = refined_nodes(runs[-1].nodes, settings)
         spent = run.spent()
+        pointwise = settings.point_refinement and settings.max_refinements >= 1
+        if pointwise and point_rounds < POINT_ROUNDS and not spent:
+            # first where the excess is: check points there, on the same grid, warm
+            times = run.excess_times(runs[-1], tolerance_range)
+            if 0 < times.size <= POINT_FRACTION * (runs[-1].nodes - 1):
+                point_rounds += 1
+                nodes = runs[-1].nodes
+                added = run.add_check_points(nodes, times)
+                start = runs[-1].outcome.iterate.trajectory
+                runs.append(run(nodes, start, "refined", grid_settings(settings, nodes, "refined")))
+                runs[-1].check_points_added = added
+                verdict = verify_run(runs[-1])
+                continue
+        finer = refined_nodes(runs[-1].nodes, settings)
         if refinements >= settings.max_refinements or finer is None or spent:
             verdict.message += refinement_stop_clause(runs, settings, spent)
             break
+        point_rounds = 0
         start = warm_start(runs[-1], finer, run, start_on)
         if start is None:  # nothing transfers: the refined grid starts afresh
             start = start_on(finer)
         runs.append(run(finer, start, "refined", grid_settings(settings, finer, "refined")))
         refinements += 1
         verdict = verify_run(runs[-1])
-    if refinements and verdict.status == "converged":
+    added = runs[-1].check_points_added
+    if (refinements or added) and verdict.status == "converged":
         requested = next(r.nodes for r in runs if r.purpose == "requested")
+        grid = f"{runs[-1].nodes} nodes" + (f" and {added} added check points" if added else "")
         verdict.message += (
-            f"; verified on a grid refined to {runs[-1].nodes} nodes (on the requested "
+            f"; verified on a grid refined to {grid} (on the requested "
             f"{requested}: {'; '.join(first_reasons)})"
         )
     return verdict
@@ -431,6 +464,17 @@ def refinable(check: Verification, tolerance_range: float, settings: SolverSetti
     failed check gives one reason, :func:`loadcap.verify.verify`)."""
     failed = mesh_failures(check, tolerance_range, settings)
     return bool(failed) and len(failed) == len(check.reasons)
+
+
+#: rounds of check points added where the excess is (each a warm re-solve on the same
+#: grid) before the grid is halved; measured: a classic xArm7 transfer whose start (a 10 %
+#: torque excess in the first interval) took two halvings to 397 nodes
+POINT_ROUNDS = 3
+#: check points go where the excess is while it is in at most this fraction of the
+#: intervals; beyond, the grid is too coarse for the motion and is halved (a UR5 holding a
+#: pose on 20 nodes: 97.7 % of the 20-node optimum with points, against 60.9 kg verified
+#: on the halved grids)
+POINT_FRACTION = 0.25
 
 
 def refined_nodes(nodes: int, settings: SolverSettings) -> int | None:

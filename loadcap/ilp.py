@@ -288,6 +288,8 @@ class PayloadILP:
         self.weights = (np.full(n, settings.position_weight), np.full(n, settings.velocity_weight))
         self.timing = {"linearisation": 0.0, "assembly": 0.0, "lp": 0.0, "evaluation": 0.0}
         self._points_key: tuple | None = None
+        #: check points inside the intervals added where a dense check found an excess (s)
+        self.extra_check_times: np.ndarray | tuple = ()
         self._points: CheckPoints | None = None
         #: rows of the ends where the payload is held at rest (none in the classic form)
         self.holding = (
@@ -319,10 +321,13 @@ class PayloadILP:
         return Iterate(trajectory, carried, err, tau_lp, payload_lp, tau_nodes)
 
     def points_of(self, trajectory: Trajectory) -> CheckPoints:
-        """Check points of ``trajectory``'s grid (nodes, and midpoints if set)."""
+        """Check points of ``trajectory``'s grid (nodes, midpoints if set, and the points
+        :attr:`extra_check_times` a refinement added, s)."""
         key = (trajectory.nodes, trajectory.duration, trajectory.scheme)
         if self._points_key != key:
-            self._points = check_points(*key, midpoints=self.settings.midpoint_limits)
+            self._points = check_points(
+                *key, midpoints=self.settings.midpoint_limits, extra_times=self.extra_check_times
+            )
             self._points_key = key
         return self._points
 

@@ -310,8 +310,10 @@ class PayloadResult:
 
         def phrase(grid: dict) -> str:
             kg = grid.get("payload_kg")
+            added = grid.get("check_points_added")
+            points = f" + {added} check points" if added else ""
             return (
-                f"{grid.get('nodes')} nodes ({grid.get('purpose', '?')}: "
+                f"{grid.get('nodes')} nodes{points} ({grid.get('purpose', '?')}: "
                 f"{grid.get('subproblems')} subproblems, "
                 f"{math.nan if kg is None else kg:.4f} kg, {grid.get('status')}, "
                 f"{grid.get('time_s') or 0.0:.2f} s)"

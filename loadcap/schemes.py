@@ -114,6 +114,12 @@ class Scheme(abc.ABC):
         with ``kind_mid = sum w * source_{k + offset}``, for kinds ``"q"``, ``"v"``,
         ``"a"``."""
 
+    @abc.abstractmethod
+    def stencil_at(self, theta: np.ndarray, h: float) -> dict[str, list[StencilTerm]]:
+        """The state at ``t_k + theta h`` (``0 < theta < 1``, shape ``(P,)``) as node values,
+        as :meth:`midpoint_stencil` with weights of shape ``(P,)``: the check points that a
+        refinement adds where the dense grid found an excess."""
+
     def control_weight(self, h: float) -> float | None:
         """``w`` of the middle Bernstein control points ``q_k + w v_k`` and ``v_k + w a_k``
         of each interval; None when ``q`` and ``v`` are linear there (the nodes are their
@@ -178,6 +184,18 @@ class Trapezoid(Scheme):
             "a": [("a", 0, 0.5), ("a", 1, 0.5)],
         }
 
+    def stencil_at(self, theta, h):
+        # the quadratics at s = theta h: x_k + h ((theta - theta^2/2) xdot_k
+        # + theta^2/2 xdot_{k+1})
+        th = np.asarray(theta, dtype=float)
+        first, second = h * (th - th**2 / 2), h * th**2 / 2
+        one = np.ones_like(th)
+        return {
+            "q": [("q", 0, one), ("v", 0, first), ("v", 1, second)],
+            "v": [("v", 0, one), ("a", 0, first), ("a", 1, second)],
+            "a": [("a", 0, 1.0 - th), ("a", 1, th)],
+        }
+
     def control_weight(self, h):
         # x(s) = x_k + xdot_k s + c s^2 on [0, h]: Bernstein points x_k, x_k + h xdot_k / 2,
         # x_{k+1}
@@ -220,6 +238,15 @@ class Euler(Scheme):
             "q": [("q", 0, 1.0), ("v", 0, h / 2)],
             "v": [("v", 0, 1.0), ("a", 0, h / 2)],
             "a": [("a", 0, 1.0)],
+        }
+
+    def stencil_at(self, theta, h):
+        th = np.asarray(theta, dtype=float)
+        one = np.ones_like(th)
+        return {
+            "q": [("q", 0, one), ("v", 0, h * th)],
+            "v": [("v", 0, one), ("a", 0, h * th)],
+            "a": [("a", 0, one)],
         }
 
     def acceleration_at(self, t, a, times):

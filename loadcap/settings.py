@@ -161,6 +161,11 @@ class SolverSettings:
         (dense grid, joint ranges between the check points), the grid is refined
         (``K -> 2 K - 1``) and the answer re-solved from the interpolated one, up to this many
         times (0: never); ``unverified`` only once the cap is reached.
+    point_refinement : bool
+        Before halving the grid, refine where the excess is: when at most a quarter of the
+        intervals exceed half the tolerance on the dense grid, check points are added at
+        the dense point of largest excess in each of them and the answer re-solved warm on
+        the same grid, up to three rounds a grid (only when ``max_refinements >= 1``).
     max_nodes : int
         Largest grid a refinement goes to (<= MAX_NODES).
     simulate : bool
@@ -216,6 +221,7 @@ class SolverSettings:
     grid_ratio: float = 4.0
     coarse_improvement_tolerance: float = 1e-3
     max_refinements: int = 2
+    point_refinement: bool = True
     max_nodes: int = 400
     simulate: bool = True
     cross_check: bool = True
@@ -290,6 +296,10 @@ class SolverSettings:
 
     def _validate_grids(self) -> None:
         """The continuation and refinement settings (:mod:`loadcap.continuation`)."""
+        if not isinstance(self.point_refinement, bool):
+            raise InputError(
+                f"point_refinement must be true or false, got {self.point_refinement!r}"
+            )
         if not isinstance(self.grid_continuation, bool):
             raise InputError(
                 f"grid_continuation must be true or false, got {self.grid_continuation!r}"

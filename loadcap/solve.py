@@ -54,7 +54,7 @@ from .status import Status, status_text
 from .task import Task
 from .trajectory import Trajectory, resample
 from .transcription import Boundary
-from .verify import verify
+from .verify import dense_check, verify
 
 
 def hand_model(task: Task):
@@ -274,6 +274,8 @@ class _Grids:
         self.verification_s = 0.0
         self._hand = None
         self._judge: PayloadILP | None = None  # evaluates warm starts (no loop run)
+        #: check points added inside the intervals, per grid (nodes -> times, s)
+        self.extra_times: dict[int, np.ndarray] = {}
 
     def record(self, rec: IterationRecord) -> None:
         rec.iteration += self.offset
@@ -312,6 +314,9 @@ class _Grids:
         self.offset = len(self.records)
         t0 = time.perf_counter()
         ilp = PayloadILP(self.dynamics, self.task.actuators, self.boundary, settings, self.record)
+        # a grid keeps the points added on it, a finer grid those of the grid it refines
+        below = [k for k in self.extra_times if k <= int(nodes)]
+        ilp.extra_check_times = self.extra_times[max(below)] if below else ()
         try:
             outcome = ilp.run(start)
         except Exception as exc:
@@ -324,6 +329,33 @@ class _Grids:
         run = GridRun(nodes, purpose, outcome, status, message, time.perf_counter() - t0)
         run.first_record = self.offset
         return run
+
+    def excess_times(self, run: GridRun, tolerance_range: float) -> np.ndarray:
+        best = run.outcome.iterate
+        factor = self.settings.dense_factor
+        _, _, _, dense, use = dense_check(
+            self.dynamics, self.task.actuators, best.trajectory, best.payload_kg, factor
+        )
+        limits = self.dynamics.robot.limits
+        excursion = np.maximum(limits.lower - dense.q, dense.q - limits.upper).max(axis=1)
+        over = np.maximum(
+            (use.max(axis=1) - 1.0) / self.settings.dense_tolerance,
+            excursion / max(tolerance_range, 1e-300),
+        )
+        inside = np.arange(dense.t.size) % factor != 0  # not at a node (the last is one)
+        worst: dict[int, int] = {}
+        for j in np.flatnonzero(inside & (over > 0.5)):
+            k = j // factor
+            if k not in worst or over[j] > over[worst[k]]:
+                worst[k] = j
+        return dense.t[sorted(worst.values())]
+
+    def add_check_points(self, nodes: int, times: np.ndarray) -> int:
+        nodes = int(nodes)
+        below = [k for k in self.extra_times if k <= nodes]
+        known = self.extra_times[max(below)] if below else np.zeros(0)
+        self.extra_times[nodes] = np.unique(np.concatenate([known, times]))
+        return int(self.extra_times[nodes].size)
 
     def hand(self):
         """The Rodrigues-Lagrange model (built once) and why it is missing."""

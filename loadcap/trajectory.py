@@ -254,7 +254,62 @@ class CheckPoints:
         return out[0], out[1], out[2]
 
 
-def check_points(nodes: int, duration: float, scheme: str | Scheme, midpoints: bool) -> CheckPoints:
+def check_points(
+    nodes: int,
+    duration: float,
+    scheme: str | Scheme,
+    midpoints: bool,
+    extra_times: np.ndarray | tuple = (),
+) -> CheckPoints:
+    """The nodes, plus the ``K - 1`` interval midpoints when ``midpoints``, plus the points
+    at ``extra_times`` (s; those at a node or a midpoint are dropped), in that order."""
+    points = _nodes_and_midpoints(nodes, duration, scheme, midpoints)
+    extra = np.unique(np.asarray(extra_times, dtype=float))
+    if extra.size == 0 or nodes < 2:
+        return points
+    return _with_points(points, extra, duration, get_scheme(scheme), midpoints)
+
+
+def _with_points(
+    points: CheckPoints, times: np.ndarray, duration: float, scheme: Scheme, midpoints: bool
+) -> CheckPoints:
+    """``points`` with check points at ``times`` added after them (:meth:`Scheme.stencil_at`)."""
+    K = points.nodes
+    h = duration / (K - 1)
+    k = np.clip(np.floor(times / h).astype(int), 0, K - 2)
+    theta = times / h - k
+    keep = (theta > 1e-9) & (theta < 1 - 1e-9)
+    if midpoints:
+        keep &= np.abs(theta - 0.5) > 1e-9
+    k, theta = k[keep], theta[keep]
+    if k.size == 0:
+        return points
+    C = points.count
+    stencil = {}
+    for kind, terms in points.stencil.items():
+        padded = [
+            (
+                src,
+                np.concatenate([idx, np.zeros(k.size, dtype=int)]),
+                np.concatenate([w, np.zeros(k.size)]),
+            )
+            for src, idx, w in terms
+        ]
+        for src, offset, w in scheme.stencil_at(theta, h)[kind]:
+            padded.append(
+                (
+                    src,
+                    np.concatenate([np.zeros(C, dtype=int), k + offset]),
+                    np.concatenate([np.zeros(C), np.broadcast_to(w, k.shape)]),
+                )
+            )
+        stencil[kind] = padded
+    return CheckPoints(np.concatenate([points.t, k * h + theta * h]), K, stencil)
+
+
+def _nodes_and_midpoints(
+    nodes: int, duration: float, scheme: str | Scheme, midpoints: bool
+) -> CheckPoints:
     """The nodes, plus the ``K - 1`` interval midpoints when ``midpoints``."""
     K = int(nodes)
     h = duration / (K - 1)

@@ -23,6 +23,7 @@ from loadcap.continuation import (
     transfer,
     warm_start,
 )
+from loadcap.dynamics.pinocchio_ import PinocchioDynamics
 from loadcap.errors import InputError
 from loadcap.settings import SolverSettings
 from loadcap.trajectory import project_to_goal, quintic
@@ -215,7 +216,7 @@ def _euler_dense_use(task, result, factor: int = 10) -> float:
 def test_refinement_makes_a_failing_grid_pass(seed_task):
     # explicit Euler is first order: at 20 nodes its answer exceeds the limits between the
     # nodes by ~10 %, at 39 nodes by ~5 %
-    settings = {"scheme": "euler", "nodes": 20, "dense_tolerance": 0.07}
+    settings = {"scheme": "euler", "nodes": 20, "dense_tolerance": 0.07, "point_refinement": False}
     unrefined = loadcap.solve(seed_task, max_refinements=0, **settings)
     assert unrefined.status == "unverified", unrefined.message
     assert _euler_dense_use(seed_task, unrefined) > 1.07
@@ -234,6 +235,34 @@ def test_refinement_makes_a_failing_grid_pass(seed_task):
     assert result.iterations == sum(g["subproblems"] for g in result.grids)
 
 
+def test_check_points_where_the_excess_is_make_the_same_grid_pass(seed_task):
+    """The seed task at 20 nodes exceeds its limits between the check points by ~1.8 % in
+    one interval: with a 0.5 % tolerance, one check point at the dense point of largest
+    excess, on the same grid, makes it pass; the dense check of independent code (the
+    scheme's curves, every limit row) then finds at most the tolerance."""
+    result = loadcap.solve(seed_task, nodes=20, dense_tolerance=0.005, simulate=False)
+    assert result.status == "converged", result.message
+    assert [g["nodes"] for g in result.grids][-2:] == [20, 20]
+    first, last = result.grids[-2], result.grids[-1]
+    assert first["verified"] is False and first["dense_use_max"] > 1.005
+    assert last["verified"] is True and last["check_points_added"] >= 1
+    assert "added check points" in result.message
+    traj = loadcap.Trajectory(result.t, result.q, result.v, result.a, "trapezoid")
+    dynamics = PinocchioDynamics(seed_task.robot, seed_task.payload)
+    dense = traj.dense(10)
+    tau = dynamics.inverse_dynamics(dense.q, dense.v, dense.a, result.payload_kg)
+    c_tau, c_v, rhs = seed_task.actuators.inequalities()
+    use = (c_tau[None] * tau[:, None, :] + c_v[None] * dense.v[:, None, :]) / rhs[None]
+    assert use.max() <= 1.005 + 1e-9
+    assert result.iterations == sum(g["subproblems"] for g in result.grids)
+
+
+def test_no_point_refinement_without_refinements(seed_task):
+    result = loadcap.solve(seed_task, scheme="euler", nodes=20, max_refinements=0)
+    assert result.status == "unverified", result.message
+    assert [g["nodes"] for g in result.grids] == [20]
+
+
 @pytest.mark.parametrize(
     ("caps", "grids", "words"),
     [
@@ -242,7 +271,7 @@ def test_refinement_makes_a_failing_grid_pass(seed_task):
     ],
 )
 def test_refinement_stops_at_its_cap_as_unverified(seed_task, caps, grids, words):
-    result = loadcap.solve(seed_task, scheme="euler", nodes=20, **caps)
+    result = loadcap.solve(seed_task, scheme="euler", nodes=20, point_refinement=False, **caps)
     assert result.status == "unverified", result.message
     assert [g["nodes"] for g in result.grids] == grids
     assert [g["verified"] for g in result.grids] == [False, False]

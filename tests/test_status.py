@@ -28,8 +28,9 @@ _LITERAL = re.compile(
     re.VERBOSE,
 )
 
-#: sources with another vocabulary: the duration sweep's knee (found, below_range, ...)
-_OTHER_VOCABULARY = {"sweeps/duration.py"}
+#: sources with another vocabulary: the duration sweep's knee (found, below_range, ...), the
+#: static payload's per-pose verdicts (held, unbounded, cannot_hold_itself, ...)
+_OTHER_VOCABULARY = {"sweeps/duration.py", "static.py"}
 
 
 def _produced() -> dict[str, list[str]]:
