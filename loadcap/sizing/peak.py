@@ -37,7 +37,10 @@ the predicted decrease is below ``tolerance`` of the objective (``converged``), 
 radius below ``MIN_RADIUS``, or at ``max_iterations``.  The final motion is verified as a
 payload answer is (:func:`loadcap.verify.verify`: correction torques, dense grid, shooting
 defects) against the box limits ``(T, speed_limits)``: between the check points the torque
-may exceed ``T`` by ``O(h)``, which the dense grid measures (``dense_use_max``).
+may exceed ``T`` by ``O(h)``, which the dense grid measures (``dense_use_max``).  A joint
+whose peak is below ``VERIFY_FLOOR`` (1 %) of the largest is checked against that 1 % (a
+UR5 wrist that needs 0.03 N m next to a shoulder's 188 N m: relative to 0.03 N m the checks
+measured round-off and failed at 25 %).
 
 Started from the motion of :func:`~loadcap.sizing.size_uniform` (``loadcap size
 --per-joint`` does), every accepted step lowers the objective, so
@@ -75,6 +78,8 @@ ACCEPT = 1e-3
 SHRINK, GROW = 0.25, 0.75
 #: radii, dimensionless (times the trust scales)
 INITIAL_RADIUS, MIN_RADIUS, MAX_RADIUS = 0.25, 1e-7, 4.0
+#: the verification's torque limit of a joint is at least this fraction of the largest peak
+VERIFY_FLOOR = 0.01
 #: consecutive LP failures that end the loop
 MAX_LP_FAILURES = 4
 
@@ -457,7 +462,9 @@ def size_joints(
         if radius < MIN_RADIUS:
             status, message = "stalled", f"the trust region collapsed after {k + 1} LPs"
             break
-    effort = np.maximum(peak, 1e-9 * max(float(peak.max()), 1.0))
+    # a joint that needs almost no torque is checked against VERIFY_FLOOR of the largest
+    # peak: relative checks of a near-zero rating measure round-off, not the answer
+    effort = np.maximum(peak, VERIFY_FLOOR * max(float(peak.max()), 1e-9))
     check, tau_check = verify(dynamics, BoxActuators(effort, speed_limits), traj, P, tau_lp, s)
     verification = check.to_dict()
     if status == "converged" and not check.passed:
