@@ -66,6 +66,7 @@ from .eqp import (
 )
 from .holding import held_poses, holding_coefficients
 from .interior import InteriorPoint
+from .limits.base import row_use
 from .lp import LPOutcome, solve_lp
 from .schemes import get_scheme
 from .settings import SolverSettings
@@ -336,8 +337,7 @@ class PayloadILP:
         points = self.points_of(trajectory)
         q, v, a = points.states(trajectory)
         tau = self.dynamics.inverse_dynamics(q, v, a, 0.0)
-        c_tau, c_v, rhs = self.actuators.inequalities()
-        use = (c_tau[None] * tau[:, None, :] + c_v[None] * v[:, None, :]) / rhs[None]
+        use = row_use(*self.actuators.inequalities(), tau, v)
         return with_control_use(use, trajectory, self.actuators), points.t
 
     def terminal_cost(self, error: np.ndarray) -> float:

@@ -29,8 +29,9 @@ _LITERAL = re.compile(
 )
 
 #: sources with another vocabulary: the duration sweep's knee (found, below_range, ...), the
-#: static payload's per-pose verdicts (held, unbounded, cannot_hold_itself, ...)
-_OTHER_VOCABULARY = {"sweeps/duration.py", "static.py"}
+#: static payload's per-pose verdicts (held, unbounded, cannot_hold_itself, ...), the
+#: actuator sizing's search (max_solves: its own budget of solves)
+_OTHER_VOCABULARY = {"sweeps/duration.py", "static.py", "sizing/uniform.py"}
 
 
 def _produced() -> dict[str, list[str]]:
