@@ -78,6 +78,9 @@ from .transcription import Boundary, Layout, TrustRegion, build_lp
 #: their gain (measured: a UR10 transfer whose LPs gain ~1 % each reached the phase after 100
 #: LPs, which then finished in 30 Newton steps)
 INTERIOR_AFTER_LPS = 10
+#: a start whose mean limit excess at zero payload is at most this goes to the
+#: interior-point phase (infeasible start) before any restoration LP
+INTERIOR_RESTORATION = 0.01
 
 
 @dataclass
@@ -395,6 +398,8 @@ class PayloadILP:
         start_clock = time.perf_counter()
         loop = self._start(initial)
         status, message = Status.MAX_ITERATIONS.value, ""
+        if loop.phase == "restore" and self._restores_by_interior(loop, stop_when_feasible):
+            self._interior_phase(loop, None, s.time_limit_s, infeasible_start=True)
         try:
             for iteration in range(1, s.max_iterations + 1):
                 if stop_when_feasible and loop.phase == "payload":
@@ -656,9 +661,31 @@ class PayloadILP:
         slow = loop.payload_lps >= INTERIOR_AFTER_LPS
         return loop.payload_lps >= 3 and (small or step.stationary or slow)
 
-    def _interior_phase(self, loop: _Loop, step: _Step, time_left_s: float) -> None:
+    def _restores_by_interior(self, loop: _Loop, stop_when_feasible: bool) -> bool:
+        """Whether a start that exceeds its limits by a little (a warm start on a grid with
+        more check points, or interpolated from a coarse grid) goes to the interior-point
+        phase, which takes the excess back while it optimises, instead of the restoration
+        LPs (which drop the payload to zero first, then climb back: measured 25 LPs a
+        re-solve on a Panda lift)."""
+        s = self.settings
+        if stop_when_feasible or not s.interior_point or self.soft:
+            return False
+        if get_scheme(s.scheme).pins_last_acceleration:
+            return False
+        # the linear rows (ranges, control points) hold d = 0 feasible by construction
+        # (their right-hand sides are clipped at zero): the phase could not see their excess
+        c = loop.current.carried
+        if c.control_violation > s.violation_tolerance or c.range_violation > 1e-9:
+            return False
+        return -loop.restore_merit <= INTERIOR_RESTORATION
+
+    def _interior_phase(
+        self, loop: _Loop, step: _Step | None, time_left_s: float, infeasible_start=False
+    ) -> None:
         """The interior-point phase from the current iterate (:mod:`loadcap.interior`);
-        its answer replaces the current iterate when its closed-form payload is larger."""
+        its answer replaces the current iterate when its closed-form payload is larger (from
+        an infeasible start: when it carries a payload at all, the loop then in its payload
+        phase)."""
         t0 = time.perf_counter()
         current = loop.current
         phase = InteriorPoint(
@@ -674,7 +701,8 @@ class PayloadILP:
             current.payload_kg,
             max_steps=self.settings.interior_steps,
             time_limit_s=max(time_left_s, 0.0),
-            duals=step.lp.z,
+            duals=None if step is None else step.lp.z,
+            infeasible_start=infeasible_start,
         )
         # the scheme and the boundary states exactly (the KKT solve holds them to 1e-12)
         candidate = self.evaluate(
@@ -684,6 +712,16 @@ class PayloadILP:
         # judged by the merit like any step: an answer a hair over a limit (the rows the
         # start exceeded within the tolerance keep that room) is taken, and the LPs polish it
         accepted = bool(np.isfinite(actual) and actual > 0)
+        if infeasible_start:
+            # from a start that exceeds its limits: taken when it exceeds them less (the
+            # restoration's merit), in the payload phase once it carries a payload
+            new_restore = self.restoration_merit(candidate.trajectory)
+            accepted = candidate.carried.feasible or new_restore > loop.restore_merit
+            actual = candidate.payload_kg if accepted else -math.inf
+            if accepted:
+                loop.restore_merit = new_restore
+                if candidate.carried.feasible:
+                    loop.phase = "payload"
         predicted = out.payload_kg - current.payload_kg
         elapsed = time.perf_counter() - t0
         self.timing["interior"] = self.timing.get("interior", 0.0) + elapsed
@@ -698,7 +736,7 @@ class PayloadILP:
         else:
             loop.interior = f"{out.ending}, polished by the LPs"
         loop.interior_runs += 1
-        loop.next_interior = step.iteration + 10
+        loop.next_interior = (0 if step is None else step.iteration) + 10
         self._record(
             loop,
             IterationRecord(

@@ -236,6 +236,7 @@ class InteriorPoint:
         mu_floor: float = 1e-10,
         duals: np.ndarray | None = None,
         mu_start: float = MU0,
+        infeasible_start: bool = False,
     ) -> InteriorOutcome:
         """Newton steps from ``(trajectory, payload_kg)`` (feasible, e.g. an LP iterate).
 
@@ -252,10 +253,14 @@ class InteriorPoint:
         duals : (C r n,) array, optional
             Multipliers of the actuator rows (an LP's duals about the same trajectory):
             they centre the first slacks (``s z = mu``) and start the Hessian.
+        infeasible_start : bool
+            The start may exceed limits (a warm start on a grid with more check points): the
+            rows are not shifted to make it interior, its slacks start at
+            ``max(true slack, mu / z)`` and the filter takes the excess back.
         """
         clock = time.perf_counter()
         self._setup(trajectory, payload_kg)
-        it = self._start(payload_kg, mu_start, duals)
+        it = self._start(payload_kg, mu_start, duals, infeasible_start)
         if it is None:
             return InteriorOutcome(trajectory, payload_kg, 0, "start not interior")
         floor = mu_floor * it.scale_m
@@ -298,7 +303,9 @@ class InteriorPoint:
         traj, m = self.trajectory_of(it.d)
         return InteriorOutcome(traj, m, len(trace), ending, trace)
 
-    def _start(self, payload_kg: float, mu: float, duals) -> _Iterate | None:
+    def _start(
+        self, payload_kg: float, mu: float, duals, infeasible: bool = False
+    ) -> _Iterate | None:
         """The first iterate: rows shifted to make the trajectory strictly interior, slacks
         centred on the duals (``s = max(true slack, mu / z)``), None when not interior."""
         N = self.layout.size
@@ -309,9 +316,9 @@ class InteriorPoint:
         base = np.concatenate(
             [np.full(self.n_act, SHIFT), np.full(s0.size - self.n_act, LINEAR_SHIFT)]
         )
-        self.shift = base + np.maximum(-s0, 0.0)
+        self.shift = base if infeasible else base + np.maximum(-s0, 0.0)
         s_true = self.slacks(d)
-        if np.any(s_true <= 0):
+        if not infeasible and np.any(s_true <= 0):
             return None
         z = np.full(s_true.size, mu / PUSH)
         if duals is not None:
@@ -502,7 +509,7 @@ class _Iterate:
 
 def _stalled(trace: list, scale_m: float) -> bool:
     """Whether the last :data:`STALL_STEPS` steps, all on one barrier problem (not the
-    first: it centres the start, lowering the payload), neither cut
+    first: it centres the start, lowering the payload), neither halved the rows' excess nor cut
     its KKT error tenfold nor raised the payload by :data:`STALL_GAIN` of ``scale_m`` (kg):
     a flat direction drifting under the regularisation, or a jammed active set; the LPs
     take over from there."""
@@ -511,6 +518,8 @@ def _stalled(trace: list, scale_m: float) -> bool:
     first, last = trace[-1 - STALL_STEPS], trace[-1]
     if first["mu"] != last["mu"] or last["kkt"] < 0.1 * first["kkt"]:
         return False
+    if last["infeasibility"] < 0.5 * first["infeasibility"]:
+        return False  # still taking an excess back (an infeasible start)
     return last["payload_kg"] - first["payload_kg"] < STALL_GAIN * scale_m
 
 
