@@ -135,3 +135,34 @@ def test_ur10_fast_transfer_phase_converges_superlinearly():
     assert result.status == "converged", result.message
     interior = [h for h in result.history if h["phase"] == "interior"]
     assert interior and interior[-1]["accepted"]
+
+
+def test_phase_from_an_infeasible_start_takes_the_excess_back():
+    """A 20-node seed answer checked at three extra points inside its intervals (where the
+    dense grid finds its largest use) exceeds its limits there with its payload: started
+    there with ``infeasible_start``, the phase ends feasible at every check point, by the
+    closed form (capacity.carried_at), carrying more than the payload lowered alone."""
+    from loadcap.capacity import carried_at
+    from loadcap.trajectory import check_points
+    from loadcap.verify import dense_check
+
+    task = loadcap.load_task("robots/yang3dof.toml").with_settings(nodes=20)
+    answer = loadcap.solve(task, max_refinements=0, simulate=False, cross_check=False)
+    traj = loadcap.Trajectory(answer.t, answer.q, answer.v, answer.a, "trapezoid")
+    dynamics = PinocchioDynamics(task.robot, task.payload)
+    _, _, _, dense, use = dense_check(dynamics, task.actuators, traj, answer.payload_kg, 10)
+    worst = np.argsort(use.max(axis=1))[-3:]
+    points = check_points(traj.nodes, traj.duration, "trapezoid", True, extra_times=dense.t[worst])
+    before = carried_at(dynamics, task.actuators, points, traj)[0]
+    assert before.payload_kg < answer.payload_kg - 1e-3  # the extra points bind
+    boundary = Boundary.of_task(task)
+    ilp = PayloadILP(dynamics, task.actuators, boundary, task.settings)
+    ilp.scales = ilp._scales(traj)
+    phase = InteriorPoint(dynamics, task.actuators, boundary, points, ilp.holding, ilp.scales)
+    out = phase.run(traj, answer.payload_kg, max_steps=120, infeasible_start=True)
+    assert out.ending in ("converged", "stalled"), out.trace[-1]
+    # within the loop's violation tolerance (1e-6 of a limit), as the loop judges it
+    after = carried_at(dynamics, task.actuators, points, out.trajectory, 1e-6)[0]
+    assert after.feasible
+    assert after.payload_kg > before.payload_kg  # better than lowering the payload alone
+    assert after.payload_kg == pytest.approx(out.payload_kg, rel=1e-4)
