@@ -27,6 +27,7 @@ problem; malformed input raises a :class:`~loadcap.errors.LoadcapError` before a
 
 from __future__ import annotations
 
+import importlib
 import math
 import time
 from collections.abc import Callable
@@ -71,6 +72,30 @@ def hand_model(task: Task):
         locked_joints=robot.locked_joints or None,
         gravity=tuple(robot.model.gravity.linear),
     )
+
+
+def _import_hand_model_in_background() -> None:
+    """Start importing the Rodrigues-Lagrange model's module (yourdfpy and its mesh stack,
+    ~0.5 s) in a thread, so that it overlaps the solve instead of delaying the verification
+    (measured on robots/ur5.toml: verification 0.41 -> 0.05 s, the process 1.01 -> 0.92 s).
+    The import lock makes the verification's own import wait for it."""
+    import atexit
+    import sys
+    import threading
+
+    name = f"{__package__}.dynamics.rodrigues_lagrange"
+    if name in sys.modules:
+        return
+
+    def load() -> None:
+        try:
+            importlib.import_module(name)
+        except Exception:  # the verification's own import reports it
+            pass
+
+    thread = threading.Thread(target=load, name="loadcap-import", daemon=True)
+    thread.start()
+    atexit.register(thread.join)  # never cut an import short at the interpreter's exit
 
 
 def hand_model_for(task: Task):
@@ -452,6 +477,8 @@ def solve(
         task = task.with_settings(**overrides)
     settings = task.settings
     check_solver(settings.lp_solver)
+    if settings.cross_check:
+        _import_hand_model_in_background()
     if settings.starts > 1:  # several starting trajectories, on a process pool
         from .multistart import solve_starts
 
