@@ -294,6 +294,9 @@ class PayloadILP:
         self._points_key: tuple | None = None
         #: check points inside the intervals added where a dense check found an excess (s)
         self.extra_check_times: np.ndarray | tuple = ()
+        #: the interior-point phase's last barrier parameter, relative to the payload (a
+        #: coarse grid's answer is only a start: it stops earlier)
+        self.interior_mu_floor = 1e-10
         self._points: CheckPoints | None = None
         #: rows of the ends where the payload is held at rest (none in the classic form)
         self.holding = (
@@ -703,6 +706,7 @@ class PayloadILP:
             time_limit_s=max(time_left_s, 0.0),
             duals=None if step is None else step.lp.z,
             infeasible_start=infeasible_start,
+            mu_floor=self.interior_mu_floor,
         )
         # the scheme and the boundary states exactly (the KKT solve holds them to 1e-12)
         candidate = self.evaluate(

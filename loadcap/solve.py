@@ -57,6 +57,11 @@ from .trajectory import Trajectory, resample
 from .transcription import Boundary
 from .verify import dense_check, verify
 
+#: a coarse grid's interior-point phase stops at this barrier parameter (relative to the
+#: payload) instead of 1e-10: its answer only starts the next grid, ~1e-3 of the payload
+#: below the coarse optimum at most
+COARSE_MU_FLOOR = 1e-6
+
 
 def hand_model(task: Task):
     """The Rodrigues-Lagrange model of the task's robot and payload shape, read from the
@@ -342,6 +347,8 @@ class _Grids:
         # a grid keeps the points added on it, a finer grid those of the grid it refines
         below = [k for k in self.extra_times if k <= int(nodes)]
         ilp.extra_check_times = self.extra_times[max(below)] if below else ()
+        if purpose == "coarse":
+            ilp.interior_mu_floor = COARSE_MU_FLOOR
         try:
             outcome = ilp.run(start)
         except Exception as exc:

@@ -191,10 +191,15 @@ def test_iteration_limit_reports_best_iterate(seed_task):
 
 
 def test_history_is_monotone_in_accepted_payload(seed_results):
+    """Within each grid the loop accepts only gains (a finer grid is another problem: its
+    first iterate is the coarse answer judged on its own check points)."""
     history = seed_results[("trapezoid", 100)].history
-    accepted = [h["payload_kg"] for h in history if h["accepted"]]
-    assert all(b >= a - 1e-6 * a for a, b in zip(accepted, accepted[1:], strict=False))
-    assert math.isfinite(accepted[-1])
+    grids = sorted({h["nodes"] for h in history})
+    assert len(grids) >= 2  # the coarse grid and the requested one
+    for nodes in grids:
+        accepted = [h["payload_kg"] for h in history if h["accepted"] and h["nodes"] == nodes]
+        assert all(b >= a - 1e-6 * a for a, b in zip(accepted, accepted[1:], strict=False))
+        assert math.isfinite(accepted[-1])
 
 
 @pytest.mark.slow
