@@ -331,6 +331,11 @@ class _Grids:
                 self.dynamics, self.task.actuators, self.boundary, self.settings
             )
         carried = self._judge.evaluate(trajectory).carried
+        if carried.range_violation > self.settings.violation_tolerance:
+            # the ranges are the LP's hard bounds: a start outside them (an interpolated
+            # answer dipping past a range it rides) can make even the restoration LP
+            # infeasible (a seed-arm motion starting on two range limits: lp_failure)
+            return False, -math.inf
         if carried.feasible:
             return True, float(carried.payload_kg)
         return False, self._judge.restoration_merit(trajectory)

@@ -330,3 +330,26 @@ def test_warm_start_blends_towards_a_start_that_carries(limit, expected):
     np.testing.assert_allclose(chosen.q[-1], goal, atol=1e-12)
     if expected == 0.75:  # and the next larger weight would not have carried
         assert np.abs(blend(moved, anchor, 0.9).v).max() > limit >= np.abs(chosen.v).max()
+
+
+def test_a_start_outside_the_ranges_is_never_the_warm_start(seed_task):
+    """A seed-arm motion starting on two range limits (joint1 at -pi, joint3 at -pi/2): the
+    coarse answer, interpolated onto 40 nodes, dips 8e-4 rad past joint3's range at a node;
+    taken as the start (the ranges are the LP's hard bounds) even the restoration LP was
+    infeasible (lp_failure, an iterate 13 % over a limit). Found by the slow property test."""
+    lower, upper = seed_task.robot.limits.lower, seed_task.robot.limits.upper
+    task = loadcap.Task(
+        robot=seed_task.robot,
+        actuators=seed_task.actuators,
+        start=lower.copy(),
+        goal=np.clip(lower + np.radians([0.0, 24.0, 0.0]), lower, upper),
+        duration=0.25,
+        payload=seed_task.payload,
+        settings=seed_task.settings.replace(nodes=40),
+        name="seed arm on its range limits",
+    )
+    result = loadcap.solve(task, simulate=False)
+    assert result.status == "converged", result.message
+    q = np.asarray(result.q)
+    assert np.all(q >= lower - 1e-9) and np.all(q <= upper + 1e-9)
+    assert result.payload_kg > 0
