@@ -10,8 +10,8 @@ figures) ask it instead of branching on its name:
   ``x_{k+1} - x_k - sum_j w_j xdot_{k+j} = 0`` (:func:`loadcap.transcription.scheme_rows`);
 - :attr:`Scheme.pins_last_acceleration`: ``a_{K-1} = 0`` is one of its equations;
 - :meth:`Scheme.interpolate`: the state between the nodes, as the scheme implies it;
-- :meth:`Scheme.midpoint_stencil`: the state at ``t_k + h/2`` as weights of node values
-  (:func:`loadcap.trajectory.check_points`);
+- :meth:`Scheme.stencil_at`: the state at ``t_k + theta h`` as weights of node values
+  (the midpoints and added check points of :func:`loadcap.trajectory.check_points`);
 - :meth:`Scheme.control_points`: the middle Bernstein control points of ``q`` and ``v``
   on each interval, when they are quadratic there (the curve lies in the convex hull of
   the nodes and these points);
@@ -109,16 +109,19 @@ class Scheme(abc.ABC):
         """
 
     @abc.abstractmethod
-    def midpoint_stencil(self, h: float) -> dict[str, list[StencilTerm]]:
-        """The state at ``t_k + h/2`` as node values: ``{kind: [(source, offset, w), ...]}``
-        with ``kind_mid = sum w * source_{k + offset}``, for kinds ``"q"``, ``"v"``,
-        ``"a"``."""
-
-    @abc.abstractmethod
     def stencil_at(self, theta: np.ndarray, h: float) -> dict[str, list[StencilTerm]]:
-        """The state at ``t_k + theta h`` (``0 < theta < 1``, shape ``(P,)``) as node values,
-        as :meth:`midpoint_stencil` with weights of shape ``(P,)``: the check points that a
-        refinement adds where the dense grid found an excess."""
+        """The state at ``t_k + theta h`` (``0 < theta < 1``, shape ``(P,)``) as node values:
+        ``{kind: [(source, offset, w), ...]}`` with ``kind = sum w * source_{k + offset}``
+        for kinds ``"q"``, ``"v"``, ``"a"``, weights of shape ``(P,)``: the interval
+        midpoints, and the check points that a refinement adds where the dense grid found an
+        excess."""
+
+    def midpoint_stencil(self, h: float) -> dict[str, list[StencilTerm]]:
+        """:meth:`stencil_at` ``theta = 1/2``, with scalar weights."""
+        return {
+            kind: [(src, offset, float(np.asarray(w))) for src, offset, w in terms]
+            for kind, terms in self.stencil_at(np.asarray(0.5), h).items()
+        }
 
     def control_weight(self, h: float) -> float | None:
         """``w`` of the middle Bernstein control points ``q_k + w v_k`` and ``v_k + w a_k``
@@ -176,14 +179,6 @@ class Trapezoid(Scheme):
         q_s = q0 + v0 * ss + (v1 - v0) * ss**2 / (2 * h)
         return q_s, v_s, a_s
 
-    def midpoint_stencil(self, h):
-        # the quadratics at s = h/2: x_k + h xdot_k / 2 + (xdot_{k+1} - xdot_k) h / 8
-        return {
-            "q": [("q", 0, 1.0), ("v", 0, 3 * h / 8), ("v", 1, h / 8)],
-            "v": [("v", 0, 1.0), ("a", 0, 3 * h / 8), ("a", 1, h / 8)],
-            "a": [("a", 0, 0.5), ("a", 1, 0.5)],
-        }
-
     def stencil_at(self, theta, h):
         # the quadratics at s = theta h: x_k + h ((theta - theta^2/2) xdot_k
         # + theta^2/2 xdot_{k+1})
@@ -232,13 +227,6 @@ class Euler(Scheme):
         ss = np.asarray(s, dtype=float)[None, :, None]
         a_s = np.broadcast_to(a0, (a0.shape[0], ss.shape[1], a0.shape[2]))
         return q0 + v0 * ss, v0 + a0 * ss, a_s
-
-    def midpoint_stencil(self, h):
-        return {
-            "q": [("q", 0, 1.0), ("v", 0, h / 2)],
-            "v": [("v", 0, 1.0), ("a", 0, h / 2)],
-            "a": [("a", 0, 1.0)],
-        }
 
     def stencil_at(self, theta, h):
         th = np.asarray(theta, dtype=float)

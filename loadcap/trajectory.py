@@ -262,79 +262,58 @@ def check_points(
     extra_times: np.ndarray | tuple = (),
 ) -> CheckPoints:
     """The nodes, plus the ``K - 1`` interval midpoints when ``midpoints``, plus the points
-    at ``extra_times`` (s; those at a node or a midpoint are dropped), in that order."""
-    points = _nodes_and_midpoints(nodes, duration, scheme, midpoints)
-    extra = np.unique(np.asarray(extra_times, dtype=float))
-    if extra.size == 0 or nodes < 2:
+    at ``extra_times`` (s; those at a node or a midpoint are dropped), in that order; each
+    point between the nodes is a :meth:`Scheme.stencil_at` of its interval."""
+    scheme = get_scheme(scheme)
+    K = int(nodes)
+    t_nodes = np.linspace(0.0, duration, K)
+    k = np.arange(K)
+    points = CheckPoints(t_nodes, K, {kind: [(kind, k, np.ones(K))] for kind in ("q", "v", "a")})
+    if K < 2:
         return points
-    return _with_points(points, extra, duration, get_scheme(scheme), midpoints)
-
-
-def _with_points(
-    points: CheckPoints, times: np.ndarray, duration: float, scheme: Scheme, midpoints: bool
-) -> CheckPoints:
-    """``points`` with check points at ``times`` added after them (:meth:`Scheme.stencil_at`)."""
-    K = points.nodes
     h = duration / (K - 1)
-    k = np.clip(np.floor(times / h).astype(int), 0, K - 2)
-    theta = times / h - k
+    if midpoints:
+        t_mid = 0.5 * (t_nodes[:-1] + t_nodes[1:])
+        points = _with_points(points, t_mid, np.arange(K - 1), np.full(K - 1, 0.5), h, scheme)
+    extra = np.unique(np.asarray(extra_times, dtype=float))
+    if extra.size == 0:
+        return points
+    interval = np.clip(np.floor(extra / h).astype(int), 0, K - 2)
+    theta = extra / h - interval
     keep = (theta > 1e-9) & (theta < 1 - 1e-9)
     if midpoints:
         keep &= np.abs(theta - 0.5) > 1e-9
-    k, theta = k[keep], theta[keep]
-    if k.size == 0:
+    interval, theta = interval[keep], theta[keep]
+    if interval.size == 0:
         return points
+    return _with_points(points, interval * h + theta * h, interval, theta, h, scheme)
+
+
+def _with_points(
+    points: CheckPoints,
+    times: np.ndarray,
+    interval: np.ndarray,
+    theta: np.ndarray,
+    h: float,
+    scheme: Scheme,
+) -> CheckPoints:
+    """``points`` with check points at ``times`` (s), each at the fraction ``theta`` of its
+    ``interval``, added after them (:meth:`Scheme.stencil_at`)."""
     C = points.count
+    zeros_new = np.zeros(interval.size, dtype=int)
     stencil = {}
     for kind, terms in points.stencil.items():
         padded = [
-            (
-                src,
-                np.concatenate([idx, np.zeros(k.size, dtype=int)]),
-                np.concatenate([w, np.zeros(k.size)]),
-            )
+            (src, np.concatenate([idx, zeros_new]), np.concatenate([w, np.zeros(interval.size)]))
             for src, idx, w in terms
         ]
         for src, offset, w in scheme.stencil_at(theta, h)[kind]:
             padded.append(
                 (
                     src,
-                    np.concatenate([np.zeros(C, dtype=int), k + offset]),
-                    np.concatenate([np.zeros(C), np.broadcast_to(w, k.shape)]),
+                    np.concatenate([np.zeros(C, dtype=int), interval + offset]),
+                    np.concatenate([np.zeros(C), np.broadcast_to(w, interval.shape)]),
                 )
             )
         stencil[kind] = padded
-    return CheckPoints(np.concatenate([points.t, k * h + theta * h]), K, stencil)
-
-
-def _nodes_and_midpoints(
-    nodes: int, duration: float, scheme: str | Scheme, midpoints: bool
-) -> CheckPoints:
-    """The nodes, plus the ``K - 1`` interval midpoints when ``midpoints``."""
-    K = int(nodes)
-    h = duration / (K - 1)
-    t_nodes = np.linspace(0.0, duration, K)
-    k = np.arange(K)
-    one = np.ones(K)
-    stencil = {kind: [(kind, k, one)] for kind in ("q", "v", "a")}
-    if not midpoints or K < 2:
-        return CheckPoints(t_nodes, K, stencil)
-    left = np.arange(K - 1)
-    right = left + 1
-    ones = np.ones(K - 1)
-    pad = np.zeros(K)
-    node_of = (left, right)
-    mid = {
-        kind: [(src, node_of[offset], weight * ones) for src, offset, weight in terms]
-        for kind, terms in get_scheme(scheme).midpoint_stencil(h).items()
-    }
-    full = {}
-    for kind in ("q", "v", "a"):
-        at_nodes = np.concatenate([k, np.zeros(K - 1, dtype=int)])
-        terms = [(kind, at_nodes, np.concatenate([one, np.zeros(K - 1)]))]
-        for src, idx, weight in mid[kind]:
-            at_mids = np.concatenate([np.zeros(K, dtype=int), idx])
-            terms.append((src, at_mids, np.concatenate([pad, weight])))
-        full[kind] = terms
-    t = np.concatenate([t_nodes, 0.5 * (t_nodes[:-1] + t_nodes[1:])])
-    return CheckPoints(t, K, full)
+    return CheckPoints(np.concatenate([points.t, times]), points.nodes, stencil)

@@ -45,18 +45,31 @@ def test_extra_points_sit_on_the_schemes_curves(scheme, midpoints):
     np.testing.assert_array_equal(v[: base.count], v0)
 
 
+#: the midpoint formulas written out (trapezoid: the quadratics of v and q at h/2)
+MIDPOINTS = {
+    "trapezoid": lambda h: {
+        "q": {("q", 0): 1.0, ("v", 0): 3 * h / 8, ("v", 1): h / 8},
+        "v": {("v", 0): 1.0, ("a", 0): 3 * h / 8, ("a", 1): h / 8},
+        "a": {("a", 0): 0.5, ("a", 1): 0.5},
+    },
+    "euler": lambda h: {
+        "q": {("q", 0): 1.0, ("v", 0): h / 2},
+        "v": {("v", 0): 1.0, ("a", 0): h / 2},
+        "a": {("a", 0): 1.0},
+    },
+}
+
+
 @pytest.mark.parametrize("scheme", ["trapezoid", "euler"])
-def test_stencil_at_one_half_is_the_midpoint_stencil(scheme):
+def test_midpoint_stencil_is_the_written_out_midpoint(scheme):
     h = 0.037
-    obj = get_scheme(scheme)
-    mid = obj.midpoint_stencil(h)
-    at = obj.stencil_at(np.array([0.5]), h)
+    mid = get_scheme(scheme).midpoint_stencil(h)
+    want = MIDPOINTS[scheme](h)
     for kind in ("q", "v", "a"):
-        got = {(src, off): float(np.asarray(w).ravel()[0]) for src, off, w in at[kind]}
-        want = {(src, off): float(w) for src, off, w in mid[kind]}
-        assert got.keys() == want.keys()
-        for key in want:
-            assert got[key] == pytest.approx(want[key], abs=1e-15)
+        got = {(src, off): w for src, off, w in mid[kind]}
+        assert got.keys() == want[kind].keys()
+        for key, w in want[kind].items():
+            assert got[key] == w  # exactly: 0.375 h and 3 h / 8 are the same double
 
 
 def test_points_at_nodes_are_dropped():
