@@ -22,27 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ._figures import figure_class, save_figure
+
 #: most slices drawn of a three-axis grid
 MAX_SLICES = 9
-
-
-def _figure_class():
-    try:
-        from matplotlib.figure import Figure
-    except ImportError as exc:
-        raise ImportError(
-            f"plotting needs matplotlib ({exc}); install it with: pip install loadcap[plot]"
-        ) from None
-    return Figure
-
-
-def _save(fig, out_dir: Path, stem: str, formats: Sequence[str]) -> list[Path]:
-    paths = []
-    for fmt in formats:
-        path = out_dir / f"{stem}.{fmt}"
-        fig.savefig(path, dpi=120, bbox_inches="tight")
-        paths.append(path)
-    return paths
 
 
 def _finite_range(result) -> tuple[float, float]:
@@ -203,9 +186,9 @@ def plot_static(
 
     ``static_map.<fmt>`` for a Cartesian grid, ``static_poses.<fmt>`` for a list of poses.
     """
-    Figure = _figure_class()
+    Figure = figure_class()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if any(len(values) > 1 for values in result.grid.values()):
-        return _save(_map(result, Figure), out, "static_map", formats)
-    return _save(_poses(result, Figure), out, "static_poses", formats)
+        return save_figure(_map(result, Figure), out, "static_map", formats)
+    return save_figure(_poses(result, Figure), out, "static_poses", formats)

@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .._figures import figure_class, save_figure
+
 _MARKERS = {
     "converged": "o",
     "unverified": "s",
@@ -46,31 +48,12 @@ _LABELS = {
 }
 
 
-def _figure_class():
-    try:
-        from matplotlib.figure import Figure
-    except ImportError as exc:
-        raise ImportError(
-            f"plotting needs matplotlib ({exc}); install it with: pip install loadcap[plot]"
-        ) from None
-    return Figure
-
-
 def _label(column: str) -> str:
     if column in _LABELS:
         return _LABELS[column]
     if column.startswith("goal_") and column.endswith("_rad"):
         return f"goal of {column[5:-4]} (rad)"
     return column
-
-
-def _save(fig, out_dir: Path, stem: str, formats: Sequence[str]) -> list[Path]:
-    paths = []
-    for fmt in formats:
-        path = out_dir / f"{stem}.{fmt}"
-        fig.savefig(path, dpi=120, bbox_inches="tight")
-        paths.append(path)
-    return paths
 
 
 def _curve(ax, rows: list[dict], x: str, label: str | None = None, color=None) -> None:
@@ -115,7 +98,7 @@ def _plot_duration(table, Figure, out_dir, formats) -> list[Path]:
     ax.set_title(_title(table, "payload against motion time"))
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, out_dir, "payload_duration", formats)
+    return save_figure(fig, out_dir, "payload_duration", formats)
 
 
 def _plot_com(table, Figure, out_dir, formats) -> list[Path]:
@@ -129,7 +112,7 @@ def _plot_com(table, Figure, out_dir, formats) -> list[Path]:
     ax.set_title(_title(table, "payload against centre-of-mass offset"))
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, out_dir, "payload_com_offset", formats)
+    return save_figure(fig, out_dir, "payload_com_offset", formats)
 
 
 def _grid_values(rows, columns) -> list[np.ndarray] | None:
@@ -185,7 +168,7 @@ def _plot_goals(table, Figure, out_dir, formats) -> list[Path]:
         ax.set_title(_title(table, "payload against the goal"))
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
-        return _save(fig, out_dir, "payload_goals", formats)
+        return save_figure(fig, out_dir, "payload_goals", formats)
     if values is not None and len(params) == 2:
         fig = _heat_map(
             table,
@@ -197,7 +180,7 @@ def _plot_goals(table, Figure, out_dir, formats) -> list[Path]:
             Figure,
             _title(table, subtitle),
         )
-        return _save(fig, out_dir, "payload_goals", formats)
+        return save_figure(fig, out_dir, "payload_goals", formats)
     if values is not None and len(params) == 3:
         paths = []
         for v in values[2]:
@@ -212,7 +195,7 @@ def _plot_goals(table, Figure, out_dir, formats) -> list[Path]:
                 Figure,
                 _title(table, f"{subtitle}\nat {params[2]} = {v:g}"),
             )
-            paths += _save(fig, out_dir, f"payload_goals_{params[2]}={v:g}", formats)
+            paths += save_figure(fig, out_dir, f"payload_goals_{params[2]}={v:g}", formats)
         return paths
     fig = Figure(figsize=(6.4, 4.2))
     ax = fig.add_subplot()
@@ -222,12 +205,12 @@ def _plot_goals(table, Figure, out_dir, formats) -> list[Path]:
     ax.set_title(_title(table, "payload for each goal"))
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, out_dir, "payload_goals", formats)
+    return save_figure(fig, out_dir, "payload_goals", formats)
 
 
 def plot_table(table, out_dir: str | os.PathLike, formats: Sequence[str] = ("png",)) -> list[Path]:
     """Write the table's figure(s) into ``out_dir`` (created); the paths written."""
-    Figure = _figure_class()
+    Figure = figure_class()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if not table.rows:
