@@ -146,14 +146,11 @@ class DriveState:
         return self.smooth_torque(payload_kg) + self.coulomb * self.coulomb_sign(payload_kg)
 
 
-def positive_rating(values, n: int, what: str, joint_names=None) -> np.ndarray:
-    """``values`` as an ``(n,)`` array of positive finite numbers (one number: every joint).
-
-    Raises
-    ------
-    InputError
-        Naming the joint and its value when one is not positive and finite.
-    """
+def per_joint(values, n: int, what: str) -> np.ndarray:
+    """``values`` as an ``(n,)`` float array (one number: every joint); InputError when it
+    is not a vector of numbers or has the wrong length.  The ratings' checks of sign and
+    size come after (:func:`positive_rating`,
+    :func:`loadcap.limits.friction.nonnegative_vector`)."""
     from ..errors import InputError
 
     try:
@@ -164,6 +161,20 @@ def positive_rating(values, n: int, what: str, joint_names=None) -> np.ndarray:
         arr = np.full(n, arr[0])
     if arr.size != n:
         raise InputError(f"{what}: expected {n} values (one per joint), got {arr.size}")
+    return arr
+
+
+def positive_rating(values, n: int, what: str, joint_names=None) -> np.ndarray:
+    """``values`` as an ``(n,)`` array of positive finite numbers (one number: every joint).
+
+    Raises
+    ------
+    InputError
+        Naming the joint and its value when one is not positive and finite.
+    """
+    from ..errors import InputError
+
+    arr = per_joint(values, n, what)
     for i, x in enumerate(arr):
         if not (np.isfinite(x) and 0 < x < 1e12):
             name = joint_names[i] if joint_names else f"{i + 1}"

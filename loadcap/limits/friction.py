@@ -28,19 +28,12 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InputError
-from .base import row_use
+from .base import per_joint, row_use
 
 
 def nonnegative_vector(values, n: int, what: str, joint_names=None) -> np.ndarray:
     """``values`` as an ``(n,)`` array of finite numbers ``>= 0`` (one number: every joint)."""
-    try:
-        arr = np.array(values, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise InputError(f"{what}: {values!r} is not a vector of numbers") from None
-    if arr.size == 1 and n > 1:
-        arr = np.full(n, arr[0])
-    if arr.size != n:
-        raise InputError(f"{what}: expected {n} values (one per joint), got {arr.size}")
+    arr = per_joint(values, n, what)
     bad = [i for i, x in enumerate(arr) if not (np.isfinite(x) and 0 <= x < 1e9)]
     if bad:
         i = bad[0]
