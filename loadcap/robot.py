@@ -148,11 +148,18 @@ class Robot:
             )
         #: placement of the payload frame in its parent joint's frame
         self.payload_placement = frame.placement.copy()
-        self._continuous = [
-            (int(self.model.joints[j].idx_q), int(self.model.joints[j].idx_v))
-            for j in range(1, self.model.njoints)
-            if self.model.joints[j].nq == 2
-        ]
+        joints = [self.model.joints[j] for j in range(1, self.model.njoints)]
+        #: ``(q, v)`` indices of the one-coordinate joints and of the continuous ones (cos at
+        #: ``q``, sin at ``q + 1``): :meth:`configuration` runs ~10^5 times a solve
+        self._plain_q, self._plain_v, self._cont_q, self._cont_v = (
+            np.array(
+                [int(jm.idx_q if k == 0 else jm.idx_v) for jm in joints if jm.nq == nq],
+                dtype=np.intp,
+            )
+            for nq in (1, 2)
+            for k in (0, 1)
+        )
+        self._continuous = self._cont_q.size > 0
 
     @property
     def nv(self) -> int:
@@ -169,29 +176,11 @@ class Robot:
             )
         if not self._continuous:
             return theta.copy()
-        plain_q, plain_v, cont_q, cont_v = self._index_maps()
         q = np.empty(self.model.nq)
-        q[plain_q] = theta[plain_v]
-        q[cont_q] = np.cos(theta[cont_v])
-        q[cont_q + 1] = np.sin(theta[cont_v])
+        q[self._plain_q] = theta[self._plain_v]
+        q[self._cont_q] = np.cos(theta[self._cont_v])
+        q[self._cont_q + 1] = np.sin(theta[self._cont_v])
         return q
-
-    def _index_maps(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(q, v)`` indices of the one-coordinate joints and of the continuous ones
-        (cos at ``q``, sin at ``q + 1``), built once: the Hessian calls
-        :meth:`configuration` ~10^5 times a solve."""
-        maps = getattr(self, "_maps", None)
-        if maps is None:
-            joints = [self.model.joints[j] for j in range(1, self.model.njoints)]
-            plain = [(int(jm.idx_q), int(jm.idx_v)) for jm in joints if jm.nq == 1]
-            cont = [(int(jm.idx_q), int(jm.idx_v)) for jm in joints if jm.nq == 2]
-            maps = tuple(
-                np.array([pair[k] for pair in group], dtype=np.intp)
-                for group in (plain, cont)
-                for k in (0, 1)
-            )
-            self._maps = maps
-        return maps
 
     def coordinates(self, q: np.ndarray) -> np.ndarray:
         """Joint coordinates ``(n,)`` of a Pinocchio configuration ``q`` ``(nq,)``.
@@ -207,12 +196,9 @@ class Robot:
         if not self._continuous:
             return q.copy()
         theta = np.empty(self.nv)
-        for j in range(1, self.model.njoints):
-            jm = self.model.joints[j]
-            if jm.nq == 2:
-                theta[jm.idx_v] = math.atan2(q[jm.idx_q + 1], q[jm.idx_q])
-            else:
-                theta[jm.idx_v] = q[jm.idx_q]
+        theta[self._plain_v] = q[self._plain_q]
+        # math.atan2, not numpy's (whose vector loop differs by an ulp now and then)
+        theta[self._cont_v] = [math.atan2(q[i + 1], q[i]) for i in self._cont_q]
         return theta
 
     def frame_position(self, theta: np.ndarray, frame: str | None = None) -> np.ndarray:
