@@ -637,16 +637,21 @@ class PayloadILP:
             loop.second_order_wait *= 2
         loop.next_second_order = iteration + loop.second_order_wait
 
+    def _interior_available(self) -> bool:
+        """The interior-point phase is on, the terminal state hard and the scheme second
+        order: explicit Euler's exact discrete optimum rides the limits where the
+        interpolation between nodes misses them (measured: 2.7 % over on the dense grid at
+        200 nodes on the seed task, not falling with refinement)."""
+        s = self.settings
+        if not s.interior_point or self.soft:
+            return False
+        return not get_scheme(s.scheme).pins_last_acceleration
+
     def _wants_interior(self, loop: _Loop, step: _Step) -> bool:
         s = self.settings
         if step.accepted and loop.phase == "payload" and step.lp.x is not None:
             loop.payload_lps += 1
-        if not s.interior_point or self.soft or loop.phase != "payload":
-            return False
-        if get_scheme(s.scheme).pins_last_acceleration:
-            # explicit Euler is first order: its exact discrete optimum rides the limits
-            # where the interpolation between nodes misses them (measured: 2.7 % over on the
-            # dense grid at 200 nodes on the seed task, not falling with refinement)
+        if loop.phase != "payload" or not self._interior_available():
             return False
         # once converged, never again; after a phase that did not converge, again after
         # ten more LPs, at most three phases a grid
@@ -671,9 +676,7 @@ class PayloadILP:
         LPs (which drop the payload to zero first, then climb back: measured 25 LPs a
         re-solve on a Panda lift)."""
         s = self.settings
-        if stop_when_feasible or not s.interior_point or self.soft:
-            return False
-        if get_scheme(s.scheme).pins_last_acceleration:
+        if stop_when_feasible or not self._interior_available():
             return False
         # the linear rows (ranges, control points) hold d = 0 feasible by construction
         # (their right-hand sides are clipped at zero): the phase could not see their excess

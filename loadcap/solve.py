@@ -349,9 +349,7 @@ class _Grids:
         self.offset = len(self.records)
         t0 = time.perf_counter()
         ilp = PayloadILP(self.dynamics, self.task.actuators, self.boundary, settings, self.record)
-        # a grid keeps the points added on it, a finer grid those of the grid it refines
-        below = [k for k in self.extra_times if k <= int(nodes)]
-        ilp.extra_check_times = self.extra_times[max(below)] if below else ()
+        ilp.extra_check_times = self._check_times(int(nodes))
         if purpose == "coarse":
             ilp.interior_mu_floor = COARSE_MU_FLOOR
         try:
@@ -389,10 +387,14 @@ class _Grids:
 
     def add_check_points(self, nodes: int, times: np.ndarray) -> int:
         nodes = int(nodes)
-        below = [k for k in self.extra_times if k <= nodes]
-        known = self.extra_times[max(below)] if below else np.zeros(0)
-        self.extra_times[nodes] = np.unique(np.concatenate([known, times]))
+        self.extra_times[nodes] = np.unique(np.concatenate([self._check_times(nodes), times]))
         return int(self.extra_times[nodes].size)
+
+    def _check_times(self, nodes: int) -> np.ndarray:
+        """The added check points of a grid of ``nodes`` nodes (s): those added on it, or
+        on the finest coarser grid it refines."""
+        below = [k for k in self.extra_times if k <= nodes]
+        return self.extra_times[max(below)] if below else np.zeros(0)
 
     def hand(self):
         """The Rodrigues-Lagrange model (built once) and why it is missing."""
