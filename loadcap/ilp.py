@@ -54,7 +54,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from .actuators import ActuatorModel
-from .capacity import CarriedPayload, carried_at, with_control_use
+from .capacity import CarriedPayload, carried_at, carried_payload, with_control_use
 from .dynamics.pinocchio_ import Linearisation, PinocchioDynamics
 from .eqp import (
     at_limit,
@@ -82,6 +82,13 @@ INTERIOR_AFTER_LPS = 10
 #: interior-point phase (infeasible start) before any restoration LP
 INTERIOR_RESTORATION = 0.01
 
+
+#: an iterate within this relative distance of the holding bound carries it
+HOLDING_BOUND_RTOL = 1e-9
+AT_HOLDING_BOUND = (
+    "converged: the trajectory carries the most the arm can hold at rest at a held end (no "
+    "trajectory carries more) and every limit holds at the check points"
+)
 
 @dataclass
 class Iterate:
@@ -304,6 +311,13 @@ class PayloadILP:
             if settings.ends == "held"
             else None
         )
+        #: the most the arm holds at rest at the held ends (kg; inf in the classic form):
+        #: no trajectory carries more, so an iterate that carries it is optimal
+        self.holding_bound_kg = (
+            carried_payload(*self.holding).payload_kg
+            if self.holding is not None and self.holding[0].size
+            else math.inf
+        )
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self, trajectory: Trajectory, tau_lp=None, payload_lp=math.nan) -> Iterate:
@@ -403,6 +417,9 @@ class PayloadILP:
         status, message = Status.MAX_ITERATIONS.value, ""
         if loop.phase == "restore" and self._restores_by_interior(loop, stop_when_feasible):
             self._interior_phase(loop, None, s.time_limit_s, infeasible_start=True)
+        if not stop_when_feasible and self._at_holding_bound(loop.current):
+            # nothing can carry more: no subproblem to solve
+            return self._finish(loop, "converged", AT_HOLDING_BOUND, False, start_clock)
         try:
             for iteration in range(1, s.max_iterations + 1):
                 if stop_when_feasible and loop.phase == "payload":
@@ -776,6 +793,8 @@ class PayloadILP:
                 "converged: the interior-point phase met the KKT conditions of the transcribed "
                 "problem and every limit holds at the check points"
             )
+        if payload_phase and self._at_holding_bound(loop.current):
+            return "converged", AT_HOLDING_BOUND
         small_step = step.accepted and step.scaled <= s.step_tolerance
         if payload_phase and (step.stationary or small_step) and loop.current.carried.feasible:
             return "converged", ""
@@ -788,6 +807,17 @@ class PayloadILP:
         if loop.trust.radius < s.min_trust_radius:
             return "stalled", ""
         return None
+
+    def _at_holding_bound(self, it: Iterate) -> bool:
+        """``it`` carries the holding bound (relative 1e-9) with every limit held and the
+        goal reached (hard terminal): an optimum, whatever a subproblem would say."""
+        c = it.carried
+        return (
+            not self.soft
+            and c.feasible
+            and math.isfinite(self.holding_bound_kg)
+            and c.payload_kg >= self.holding_bound_kg * (1.0 - HOLDING_BOUND_RTOL)
+        )
 
     def _no_progress(self, loop: _Loop) -> bool:
         """The payload gained less than ``progress_tolerance`` (relative) over the last

@@ -127,6 +127,42 @@ def test_ur5_holding_a_pose_returns_the_static_payload(ur5_task):
     assert free.holding["exceeds_holding_at"] == ["start", "goal"]
 
 
+def test_start_carrying_the_holding_bound_needs_no_subproblem(ur5_task):
+    """start == goal: the rest trajectory carries the static payload, which no trajectory
+    can exceed with held ends; the solve stops there (0 subproblems) and still verifies."""
+    task = loadcap.make_task(
+        ur5_task.robot,
+        start=ur5_task.start,
+        goal=ur5_task.start,
+        duration=1.0,
+        actuators=ur5_task.actuators,
+        payload=ur5_task.payload,
+        nodes=20,
+    )
+    dynamics = PinocchioDynamics(task.robot, task.payload)
+    static = static_payload(dynamics, task.actuators, task.start).payload_kg
+    result = loadcap.solve(task)
+    assert result.status == "converged"
+    assert result.iterations == 0 and result.history == []
+    assert result.payload_kg == pytest.approx(static, rel=1e-9)
+    assert result.verification["passed"]
+    assert "hold at rest" in result.message
+
+
+def test_loop_stops_when_an_iterate_reaches_the_holding_bound(ur5_task):
+    """robots/ur5.toml: capped by holding at its goal; the LP reaches the cap and the loop
+    stops on it instead of confirming with more LPs (at most one LP a grid)."""
+    dynamics = PinocchioDynamics(ur5_task.robot, ur5_task.payload)
+    goal = static_payload(dynamics, ur5_task.actuators, ur5_task.goal).payload_kg
+    result = loadcap.solve(ur5_task, nodes=30)
+    assert result.status == "converged"
+    assert result.payload_kg == pytest.approx(goal, rel=1e-9)
+    assert result.payload_before_kg < goal  # the quintic alone does not carry it
+    per_grid = [g["subproblems"] for g in result.grids]
+    assert max(per_grid) <= 1, per_grid
+    assert "hold at rest" in result.message
+
+
 @pytest.mark.parametrize("scheme", ["trapezoid", "euler"])
 def test_held_answer_is_capped_identically_for_both_schemes(ur5_task, scheme):
     """robots/ur5.toml is capped by holding at its goal, whatever the scheme."""
