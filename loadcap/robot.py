@@ -182,6 +182,23 @@ class Robot:
         q[self._cont_q + 1] = np.sin(theta[self._cont_v])
         return q
 
+    def configurations(self, theta: np.ndarray) -> np.ndarray:
+        """Pinocchio configurations ``(K, nq)`` of joint coordinates ``theta`` ``(K, n)``
+        (:meth:`configuration` row by row, in one array operation)."""
+        theta = np.asarray(theta, dtype=float)
+        if theta.ndim != 2 or theta.shape[1] != self.model.nv:
+            raise InputError(
+                f"joint coordinates: expected shape (K, {self.model.nv}) (one row per state, "
+                f"one column per degree of freedom of {self.name!r}), got shape {theta.shape}"
+            )
+        if not self._continuous:
+            return theta.copy()
+        q = np.empty((theta.shape[0], self.model.nq))
+        q[:, self._plain_q] = theta[:, self._plain_v]
+        q[:, self._cont_q] = np.cos(theta[:, self._cont_v])
+        q[:, self._cont_q + 1] = np.sin(theta[:, self._cont_v])
+        return q
+
     def coordinates(self, q: np.ndarray) -> np.ndarray:
         """Joint coordinates ``(n,)`` of a Pinocchio configuration ``q`` ``(nq,)``.
 

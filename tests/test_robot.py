@@ -193,6 +193,18 @@ def test_prismatic_joint_translates(robots):
     assert np.linalg.norm(p1 - p0) == pytest.approx(0.25, abs=1e-14)
 
 
+@pytest.mark.parametrize("name", ["rcp3", "seed"])
+def test_configurations_are_the_configuration_of_each_row(robots, rng, name):
+    robot = robots[name]
+    theta = rng.uniform(-3.0, 3.0, (7, robot.model.nv))
+    batch = robot.configurations(theta)
+    assert batch.shape == (7, robot.model.nq)
+    for k in range(7):
+        np.testing.assert_array_equal(batch[k], robot.configuration(theta[k]))
+    with pytest.raises(InputError, match=r"\(K, "):
+        robot.configurations(theta[0])
+
+
 def test_configuration_checks_length(robots):
     with pytest.raises(InputError, match="3"):
         robots["rcp3"].configuration([0.0, 0.0])

@@ -18,8 +18,11 @@ References
 
 Tolerances, relative to the largest entry of the reference (scale ``S``)
 ------------------------------------------------------------------------
-* exact blocks (q-a, q-v, v-v) and the payload coupling vs the fourth-order reference:
-  1e-9 S (measured <= 3e-12); vs their structure: 1e-11 S; the a-a block is zero exactly.
+* q-a, q-v, v-v blocks (central differences in q of ``D_v`` and ``M``, the v-v block from
+  the Christoffel form of ``dM/dq``) vs the fourth-order reference: 1e-9 S; vs their
+  structure: 1e-9 S (measured <= 4e-11: rounding ``eps / h`` of the differences); the
+  payload coupling (exact) vs the fourth-order reference: 1e-9 S; the a-a block is zero
+  exactly.
 * q-q vs the fourth-order reference: 1e-8 S (measured <= 2e-10).
 * q-q vs second differences of ``lam . rnea``: 1e-5 S (truncation h^2, rounding
   eps |L| / h^2; measured <= 2e-7).
@@ -150,10 +153,10 @@ def test_velocity_blocks_have_the_structure_of_a_quadratic(robot, rng):
     vv, qv = (slice(n, 2 * n), slice(n, 2 * n)), (slice(0, n), slice(n, 2 * n))
     scale = np.abs(H).max()
     for c in range(STATES):
-        assert np.abs(rest[c][vv] - H[c][vv]).max() <= 1e-11 * scale
-        assert np.abs(fast[c][vv] - H[c][vv]).max() <= 1e-11 * scale
-        assert np.abs(rest[c][qv]).max() <= 1e-11 * scale
-        assert np.abs(fast[c][qv] - 3 * H[c][qv]).max() <= 1e-11 * scale
+        assert np.abs(rest[c][vv] - H[c][vv]).max() <= 1e-9 * scale
+        assert np.abs(fast[c][vv] - H[c][vv]).max() <= 1e-9 * scale
+        assert np.abs(rest[c][qv]).max() <= 1e-9 * scale
+        assert np.abs(fast[c][qv] - 3 * H[c][qv]).max() <= 1e-9 * scale
         assert np.abs(H[c][qv]).max() > 1e-6 * scale  # not trivially zero
 
 

@@ -11,51 +11,43 @@ structure of the inverse dynamics to make most blocks exact:
 and the torques are affine in the payload mass, ``tau = tau_robot + m w``.
 
 For one check point with state ``x = (q, v, a)`` (``3n``) and multipliers ``lam`` (``n``),
-the Lagrangian term is ``L(x) = lam . tau(x; m)``.  Its Hessian blocks
-(``D_q, D_v`` are Pinocchio's ``dtau/dq, dtau/dv``; ``e_j`` the j-th unit vector):
+the Lagrangian term is ``L(x) = lam . tau(x; m)``.  ``computeRNEADerivatives`` returns
+``X = (D_q, D_v, M)`` (``dtau/dq``, ``dtau/dv``, ``dtau/da``); one sweep of central
+differences of ``X`` in each joint coordinate ``theta_i`` (step :data:`Q_STEP`, through
+``robot.configurations`` so continuous joints, ``nq = 2``, work) gives every block, with
+``dM[j, k, i] = d M_jk / d theta_i``:
 
-``a-a``
-    zero: ``tau`` is affine in ``a``.  Exact.
-``q-a``
-    ``d^2 L / dq_i da_j = d (M(q) lam)_j / dq_i``, i.e. ``H_aq = D_q(q, 0, lam)`` of the
-    model *without gravity* (RNEA at zero rate and acceleration ``lam`` is ``M(q) lam``).
-    Exact (to rounding).
-``v-v``
-    ``lam . b`` is a quadratic form in ``v``, ``lam . b = v^T B v / 2`` with ``B = H_vv``,
-    so ``lam^T D_v(q, v) = (B v)^T`` is linear in ``v`` and
-    ``B[j, :] = lam^T D_v(q, e_j, 0) = lam^T (D_v(q, v + s e_j) - D_v(q, v - s e_j)) / (2 s)``
-    for any ``s`` (the second form reuses the calls of the q-v block).  Exact.
+``q-q``
+    ``H_qq[i, :] = lam^T d D_q / d theta_i``, symmetrised.
 ``q-v``
-    ``G(v) = lam^T D_q(q, v, 0)`` of the model without gravity is quadratic in ``v``, so
-    its central difference is exact (polarisation):
-    ``H_qv[:, j] = (G(v + s e_j) - G(v - s e_j)) / (2 s)``, ``s = max(1, |v|_inf)``.  Exact.
+    ``H_qv[i, j] = (lam^T d D_v / d theta_i)_j``.
+``q-a``
+    ``H_qa[i, j] = P[i, j] = (lam^T d M / d theta_i)_j``, i.e. ``d (M lam)_j / d theta_i``.
+``v-v``
+    ``lam . b(q, v)`` is a quadratic form in ``v`` whose matrix is the Christoffel form
+    ``H_vv[j, k] = sum_r lam_r (dM[r, j, k] + dM[r, k, j] - dM[j, k, r])
+    = P[k, j] + P[j, k] - sum_r lam_r dM[j, k, r]``: no call of its own.
+``a-a``, ``v-a``
+    zero: ``tau`` is affine in ``a`` and ``M`` does not depend on ``v``.  Exact.
 armature
     ``diag(armature) a`` (reflected rotor inertia, Pinocchio's ``model.armature``) is
-    linear in ``a`` and constant in ``q``: it adds nothing to any block (the loaded
-    model's derivatives carry it unchanged), and nothing to the payload's (its unit model
-    has none).
-``q-q``
-    central differences of the analytic gradient ``lam^T D_q(q, v, a)`` of the loaded model
-    (with gravity) in the joint coordinates ``theta``, stepping through
-    ``robot.configuration`` so continuous joints (``nq = 2``) work, step
-    :data:`Q_STEP` (rad or m); symmetrised.  Truncation ``O(h^2)`` and rounding
-    ``O(eps / h)``: about ``1e-10`` relative to the block's largest entry on the seed arm, a
-    UR5 and a Panda (measured in ``tests/test_second_order.py``, asserted at ``1e-8``).
+    linear in ``a`` and constant in ``q``: it cancels in every difference, and adds
+    nothing to the payload's (its unit model has none).
 
-"Exact" means to rounding: against fourth-order differences of the first derivatives the
-tests find <= 3e-12 of the Hessian's largest entry.  For a continuous joint Pinocchio works
-on ``(cos theta, sin theta)``; every joint's group (SO(2) or R) is abelian, so the
-derivative along its tangent is the partial derivative in ``theta``, and all blocks are the
-Hessian in the one-per-DOF coordinates ``theta`` that the LP's columns hold.
+Truncation ``O(h^2)`` and rounding ``O(eps / h)``: about ``1e-11``-``1e-10`` of the Hessian's
+largest entry on the seed arm, a UR5 and a Panda (``tests/test_second_order.py`` asserts
+``1e-8`` for q-q, ``1e-9`` for the rest, against fourth-order differences of the first
+derivatives).  For a continuous joint Pinocchio works on ``(cos theta, sin theta)``; every
+joint's group (SO(2) or R) is abelian, so the derivative along its tangent is the partial
+derivative in ``theta``, and all blocks are the Hessian in the one-per-DOF coordinates
+``theta`` that the LP's columns hold.
 
-Cost per check point: ``4 n + 1`` calls of ``computeRNEADerivatives`` (``2 n`` for q-q,
-``2 n`` for q-v and v-v, one for q-a); :func:`payload_gradient` needs one.  Measured (CPU
-time, min of 7 runs over 100 random check points, a shared 2-core machine, two sessions):
-seed arm (n = 3) 64-66 us, UR5 (n = 6) 147-154 us, Panda with fingers locked (n = 7)
-186-193 us per check point for :func:`lagrangian_hessian`; 16-22 us for
-:func:`payload_gradient`, against 17-23 us for :meth:`PinocchioDynamics.linearise`.  A UR5
-grid of 100 nodes with midpoints (199 check points) thus costs ~30 ms a Hessian, a Panda
-one ~38 ms.
+Cost per check point: ``2 n`` calls of ``computeRNEADerivatives`` (the earlier design took
+``4 n + 1``: exact polarisation in ``v`` for q-v and v-v, a call for q-a, then the q-q
+sweep), the contractions done for all check points at once; :func:`payload_gradient`
+needs one.  Measured on 144 random check points (one run, a shared 2-core machine): UR5
+74 -> 27 ms, Panda with fingers locked 92 -> 47 ms, Kinova 93 -> 25 ms a Hessian, the
+blocks agreeing with the earlier design to 2e-11 of the largest entry.
 """
 
 from __future__ import annotations
@@ -96,12 +88,6 @@ def _states(dynamics: PinocchioDynamics, q, v, a, lam=None):
     return arrays
 
 
-def _without_gravity(model: pin.Model) -> pin.Model:
-    model = pin.Model(model)
-    model.gravity = pin.Motion.Zero()
-    return model
-
-
 def unit_payload_model(dynamics: PinocchioDynamics) -> pin.Model:
     """The arm's kinematics with one kilogram of payload as its only mass.
 
@@ -120,64 +106,11 @@ def unit_payload_model(dynamics: PinocchioDynamics) -> pin.Model:
 
 
 def _symmetric(m: np.ndarray) -> np.ndarray:
-    """Pinocchio fills the upper triangle of the mass matrix only."""
-    return np.triu(m) + np.triu(m, 1).T
+    """Pinocchio fills the upper triangle of the mass matrix only: the whole matrix, for
+    ``(..., n, n)`` arrays of them."""
+    n = m.shape[-1]
+    return np.where(np.triu(np.ones((n, n), dtype=bool)), m, np.swapaxes(m, -1, -2))
 
-
-class _Evaluator:
-    """``computeRNEADerivatives`` of one model, its results copied into given arrays."""
-
-    def __init__(self, model: pin.Model, configuration) -> None:
-        self.model = model
-        self.data = model.createData()
-        self.configuration = configuration  # theta (n,) -> Pinocchio configuration (nq,)
-        self.n = model.nv
-
-    def __call__(self, config, v, a, out: np.ndarray) -> None:
-        """``out[0] = D_q``, and ``out[1] = D_v`` when ``out`` holds two, at a configuration."""
-        # the derivatives are views of self.data, overwritten by the next call: copy
-        derivatives = pin.computeRNEADerivatives(self.model, self.data, config, v, a)
-        out[:] = derivatives[: out.shape[0]]
-
-
-def _mass_block(flat: _Evaluator, config, lam) -> np.ndarray:
-    """``H_aq[j, i] = d (M lam)_j / dq_i``: RNEA at zero rate, acceleration ``lam``, no
-    gravity, is ``M(q) lam``."""
-    out = np.empty((1, flat.n, flat.n))
-    flat(config, np.zeros(flat.n), lam, out)
-    return out[0]
-
-
-def _rate_blocks(flat: _Evaluator, config, v, lam) -> tuple[np.ndarray, np.ndarray]:
-    """``(H_qv, H_vv)`` by polarisation in ``v``: exact, the dynamics are quadratic in v."""
-    n = flat.n
-    s = max(1.0, float(np.abs(v).max()))
-    zero = np.zeros(n)
-    d = np.empty((2, n, 2, n, n))  # [sign, j, (D_q, D_v)] at v +- s e_j
-    for j in range(n):
-        step = np.zeros(n)
-        step[j] = s
-        flat(config, v + step, zero, d[0, j])
-        flat(config, v - step, zero, d[1, j])
-    g = lam @ d  # [sign, j, 0, i] = (lam^T D_q)_i, [sign, j, 1, i] = (lam^T D_v)_i
-    h_qv = (g[0, :, 0] - g[1, :, 0]).T / (2 * s)
-    h_vv = (g[0, :, 1] - g[1, :, 1]) / (2 * s)
-    return h_qv, 0.5 * (h_vv + h_vv.T)
-
-
-def _position_block(full: _Evaluator, theta, v, a, lam) -> np.ndarray:
-    """``H_qq`` by central differences of ``lam^T D_q`` in ``theta``, symmetrised."""
-    n = full.n
-    cfg = full.configuration
-    d = np.empty((2, n, 1, n, n))  # [sign, i, 0] = D_q at theta +- h e_i
-    for i in range(n):
-        step = np.zeros(n)
-        step[i] = Q_STEP
-        full(cfg(theta + step), v, a, d[0, i])
-        full(cfg(theta - step), v, a, d[1, i])
-    g = lam @ d[:, :, 0]  # [sign, i, o] = (lam^T D_q(theta +- h e_i))_o
-    h = (g[0] - g[1]) / (2 * Q_STEP)
-    return 0.5 * (h + h.T)
 
 
 def lagrangian_hessian(
@@ -211,21 +144,50 @@ def lagrangian_hessian(
     q, v, a, lam = _states(dynamics, q, v, a, lam)
     C, n = q.shape
     model = dynamics.loaded_model(float(payload_kg))
-    flat = _Evaluator(_without_gravity(model), dynamics.robot.configuration)
-    full = _Evaluator(model, dynamics.robot.configuration)
-    H = np.zeros((C, 3 * n, 3 * n))
+    derivatives = _position_sweep(model, dynamics.robot, q, v, a)  # [c, i, (D_q, D_v, M)]
+    # P[c, i, j] = d (M lam)_j / dq_i, and the rest of each block, contracted with lam
+    h_qq = np.einsum("cr,cirj->cij", lam, derivatives[:, :, 0])
+    h_qv = np.einsum("cr,cirj->cij", lam, derivatives[:, :, 1])
+    p = np.einsum("cr,cirj->cij", lam, derivatives[:, :, 2])
+    # Christoffel form: d^2 (lam . b) / dv_j dv_k = P[k, j] + P[j, k] - lam . dM[j, k] / dq
+    h_vv = p + p.transpose(0, 2, 1) - np.einsum("cr,crjk->cjk", lam, derivatives[:, :, 2])
+    H = np.empty((C, 3 * n, 3 * n))
     qs, vs, as_ = slice(0, n), slice(n, 2 * n), slice(2 * n, 3 * n)
-    for c in range(C):
-        config = flat.configuration(q[c])
-        h_aq = _mass_block(flat, config, lam[c])
-        h_qv, h_vv = _rate_blocks(flat, config, v[c], lam[c])
-        H[c, as_, qs] = h_aq
-        H[c, qs, as_] = h_aq.T
-        H[c, qs, vs] = h_qv
-        H[c, vs, qs] = h_qv.T
-        H[c, vs, vs] = h_vv
-        H[c, qs, qs] = _position_block(full, q[c], v[c], a[c], lam[c])
+    H[:, qs, qs] = 0.5 * (h_qq + h_qq.transpose(0, 2, 1))
+    H[:, qs, vs] = h_qv
+    H[:, vs, qs] = h_qv.transpose(0, 2, 1)
+    H[:, qs, as_] = p
+    H[:, as_, qs] = p.transpose(0, 2, 1)
+    H[:, vs, vs] = 0.5 * (h_vv + h_vv.transpose(0, 2, 1))
+    H[:, vs, as_] = 0.0
+    H[:, as_, vs] = 0.0
+    H[:, as_, as_] = 0.0
     return H
+
+
+def _position_sweep(model: pin.Model, robot, q, v, a) -> np.ndarray:
+    """Central differences in each joint coordinate of ``(D_q, D_v, M)``.
+
+    Returns
+    -------
+    (C, n, 3, n, n) array
+        ``[c, i, k] = (X_k(theta_c + h e_i) - X_k(theta_c - h e_i)) / (2 h)`` with
+        ``X = (dtau/dq, dtau/dv, M)`` from ``computeRNEADerivatives`` at ``(v_c, a_c)``,
+        ``h =`` :data:`Q_STEP`; ``M`` symmetrised.  ``2 n`` calls a check point.
+    """
+    C, n = q.shape
+    offsets = Q_STEP * np.concatenate([np.eye(n), -np.eye(n)])  # (2n, n): +h e_i, -h e_i
+    theta = (q[:, None, :] + offsets[None]).reshape(-1, n)
+    configs = robot.configurations(theta).reshape(C, 2 * n, -1)
+    data = model.createData()
+    rnea_derivatives = pin.computeRNEADerivatives
+    raw = np.empty((C, 2 * n, 3, n, n))
+    for c in range(C):
+        vc, ac, out, cfg = v[c], a[c], raw[c], configs[c]
+        for k in range(2 * n):
+            out[k] = rnea_derivatives(model, data, cfg[k], vc, ac)
+    raw[:, :, 2] = _symmetric(raw[:, :, 2])
+    return (raw[:, :n] - raw[:, n:]) / (2 * Q_STEP)
 
 
 def payload_gradient(
