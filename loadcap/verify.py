@@ -332,14 +332,8 @@ def verify(
         # the URDF has no rotor inertia: the hand model takes the one the task gave
         hand_model = hand_model.with_armature(armature)
     if hand_model is not None:
-        tau_rl = np.array(
-            [
-                hand_model.inverse_dynamics(
-                    trajectory.q[k], trajectory.v[k], trajectory.a[k], payload_kg
-                )
-                for k in range(trajectory.nodes)
-            ]
-        )
+        # every node in one call: the model computes over the (K, n) arrays at once
+        tau_rl = hand_model.inverse_dynamics(trajectory.q, trajectory.v, trajectory.a, payload_kg)
         correction_rl = float(np.max(np.abs(tau_lp - tau_rl) / scale))
         discrepancy = float(np.max(np.abs(tau_check - tau_rl) / scale))
     node_use = float(np.max(actuators.usage(tau_check, trajectory.v)))

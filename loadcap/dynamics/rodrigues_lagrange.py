@@ -51,6 +51,10 @@ body ``j``, the rigid union of its child link, every link hung below that link o
   :meth:`RodriguesLagrangeModel.with_armature`) adds ``diag(armature)`` to ``M``.
 
 Every quantity is affine in the payload mass, which is passed per call (``payload_kg``).
+
+Every method takes one state, ``(n,)`` arrays, or ``K`` nodes at once, ``(K, n)`` arrays, and
+then computes with array operations over the nodes (the only Python loop runs over the
+``n`` joints, along the chain).
 """
 
 from __future__ import annotations
@@ -147,12 +151,39 @@ def _as_vector(value, size: int, name: str) -> np.ndarray:
     return array
 
 
+def _as_states(value, size: int, name: str, like: tuple[int, ...] | None = None) -> np.ndarray:
+    """``value`` as a finite float array of shape ``(size,)`` or ``(K, size)``, or InputError.
+
+    With ``like`` (the shape of ``q``), the shape must be exactly that one.
+    """
+    expected = f"({size},) or (K, {size})" if like is None else f"{like}, that of q"
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be an array of shape {expected}, got {value!r}") from exc
+    if like is None:
+        fits = array.ndim in (1, 2) and array.shape[-1] == size
+    else:
+        fits = array.shape == like
+    if not fits:
+        raise InputError(f"{name} must have shape {expected}, got shape {array.shape}")
+    finite = np.isfinite(array)
+    if not np.all(finite):
+        if array.ndim == 1:
+            raise InputError(f"{name} must be finite, got {array}")
+        node = int(np.flatnonzero(~finite.all(axis=1))[0])
+        raise InputError(f"{name} must be finite, got {array[node]} at node {node}")
+    return array
+
+
 class RodriguesLagrangeModel:
     """Serial-arm dynamics by Rodrigues' rotations and the Lagrange equations.
 
     Build it with :meth:`from_urdf`.  All methods take joint coordinates ``q`` (rad for
-    revolute and continuous joints, m for prismatic ones) and rates ``v`` of shape ``(n,)``
-    in the order of :attr:`joint_names`, and the payload mass ``payload_kg`` (kg).
+    revolute and continuous joints, m for prismatic ones) and rates ``v`` in the order of
+    :attr:`joint_names`, of shape ``(n,)`` for one state or ``(K, n)`` for ``K`` nodes (the
+    other arrays then have the shape of ``q``, and every result gains a leading ``K`` axis),
+    and the payload mass ``payload_kg`` (kg), the same at every node.
 
     Attributes
     ----------
@@ -207,6 +238,10 @@ class RodriguesLagrangeModel:
         self._is_rotation = np.array([t in _ROTATION_TYPES for t in self.joint_types], bool)
         self._skews = np.array([_skew(a) for a in self._axes]).reshape(self.nv, 3, 3)
         self._skews_sq = self._skews @ self._skews
+        # the joint frames' rotations applied to the axis and to V, V^2 (see _kinematics)
+        self._origin_axes = np.einsum("jab,jb->ja", self._origins[:, :3, :3], self._axes)
+        self._origin_skews = self._origins[:, :3, :3] @ self._skews
+        self._origin_skews_sq = self._origins[:, :3, :3] @ self._skews_sq
         self._mass = np.array([b.mass for b in bodies], dtype=float)
         self._first_moment = np.array([b.first_moment for b in bodies]).reshape(self.nv, 3)
         self._inertia_origin = np.array([b.inertia_origin for b in bodies]).reshape(self.nv, 3, 3)
@@ -414,8 +449,19 @@ class RodriguesLagrangeModel:
         )
 
     # ------------------------------------------------------------------ kinematics
-    def _check_state(self, value, name: str) -> np.ndarray:
-        return _as_vector(value, self.nv, name)
+    def _check_states(self, q, *others: tuple[object, str]) -> tuple[bool, list[np.ndarray]]:
+        """Validate ``q`` ``(n,)`` or ``(K, n)`` and the ``(value, name)`` pairs of its shape.
+
+        Returns
+        -------
+        single : bool
+            Whether ``q`` was one state ``(n,)``.
+        arrays : list of (K, n) arrays
+            ``q`` and the others, one state as ``K = 1``.
+        """
+        q = _as_states(q, self.nv, "q")
+        arrays = [q] + [_as_states(value, self.nv, name, like=q.shape) for value, name in others]
+        return q.ndim == 1, [array[None] if array.ndim == 1 else array for array in arrays]
 
     def _body_parameters(self, payload_kg: float) -> tuple[np.ndarray, ...]:
         """Masses (n,), centres of mass (n, 3) and inertias about them (n, 3, 3), body frames."""
@@ -439,84 +485,139 @@ class RodriguesLagrangeModel:
         return mass, com, inertia_origin - mass[:, None, None] * shift
 
     def _kinematics(self, q: np.ndarray, payload_kg: float):
-        """World-frame joint axes, joint origins, body centres of mass and inertias.
+        """World-frame joint axes, joint origins, body centres of mass and inertias at K nodes.
+
+        Parameters
+        ----------
+        q : (K, n) array, rad or m
+        payload_kg : float, kg
 
         Returns
         -------
         mass : (n,) array, kg
-        z : (n, 3) array
+        z : (K, n, 3) array
             Unit joint axes.
-        w : (n, 3) array
+        w : (K, n, 3) array
             ``z`` for rotations, zero for translations.
-        p : (n, 3) array, m
+        p : (K, n, 3) array, m
             Joint-frame origins.
-        c : (n, 3) array, m
+        c : (K, n, 3) array, m
             Body centres of mass.
-        inertia : (n, 3, 3) array, kg m^2
+        inertia : (K, n, 3, 3) array, kg m^2
             ``R_i I_i R_i^T``, body inertias about their centres of mass, world axes.
         """
         mass, com_local, inertia_local = self._body_parameters(payload_kg)
-        n = self.nv
-        z = np.empty((n, 3))
-        p = np.empty((n, 3))
-        c = np.empty((n, 3))
-        inertia = np.empty((n, 3, 3))
-        rotation = np.eye(3)
-        position = np.zeros(3)
-        for k in range(n):
-            origin = self._origins[k]
+        nodes, n = q.shape
+        z = np.empty((nodes, n, 3))
+        p = np.empty((nodes, n, 3))
+        body_rotation = np.empty((nodes, n, 3, 3))
+        body_position = np.empty((nodes, n, 3))
+        rotation = np.broadcast_to(np.eye(3), (nodes, 3, 3))
+        position = np.zeros((nodes, 3))
+        sin = np.sin(q)
+        versine = 2.0 * np.sin(0.5 * q) ** 2  # 2 sin^2(q / 2) = 1 - cos q
+        for j in range(n):  # along the chain, every node at once
+            origin = self._origins[j]
             position = position + rotation @ origin[:3, 3]
-            rotation = rotation @ origin[:3, :3]
-            z[k] = rotation @ self._axes[k]
-            p[k] = position
-            if self._is_rotation[k]:
-                rotation = rotation @ _rodrigues(self._skews[k], self._skews_sq[k], q[k])
+            z[:, j] = rotation @ self._origin_axes[j]
+            p[:, j] = position
+            if self._is_rotation[j]:
+                # origin rotation times Rodrigues' A_j(q_j), eq. 3: O + sin q O V + vers q O V^2
+                turn = origin[:3, :3] + (
+                    sin[:, j, None, None] * self._origin_skews[j]
+                    + versine[:, j, None, None] * self._origin_skews_sq[j]
+                )
+                rotation = rotation @ turn
             else:
-                position = position + q[k] * z[k]
-            c[k] = position + rotation @ com_local[k]
-            inertia[k] = rotation @ inertia_local[k] @ rotation.T
+                rotation = rotation @ origin[:3, :3]
+                position = position + q[:, j, None] * z[:, j]
+            body_rotation[:, j] = rotation
+            body_position[:, j] = position
+        c = body_position + (body_rotation @ com_local[..., None])[..., 0]
+        inertia = body_rotation @ inertia_local @ body_rotation.transpose(0, 1, 3, 2)
         w = z * self._is_rotation[:, None]
         return mass, z, w, p, c, inertia
 
-    def _jacobians(self, z, w, p, c) -> tuple[np.ndarray, np.ndarray]:
-        """Centre-of-mass and angular Jacobians, laid out ``[body i, joint j, xyz]``."""
-        lever = _cross(z[None, :, :], c[:, None, :] - p[None, :, :])
-        jac_com = np.where(self._is_rotation[None, :, None], lever, z[None, :, :])
-        jac_com = jac_com * self._lower[:, :, None]
-        jac_ang = w[None, :, :] * self._lower[:, :, None]
-        return jac_com, jac_ang
+    def _com_jacobians(self, z, p, c) -> np.ndarray:
+        """Centre-of-mass Jacobians ``A_vc``, ``(K, n, n, 3)`` laid out ``[node, body i,
+        joint j, xyz]``, from the ``(K, n, 3)`` arrays of :meth:`_kinematics`.  (The angular
+        ones, ``w_j`` for ``j <= i``, enter :meth:`_terms` through suffix sums instead.)"""
+        lever = _cross(z[:, None, :, :], c[:, :, None, :] - p[:, None, :, :])
+        jac_com = np.where(self._is_rotation[:, None], lever, z[:, None, :, :])
+        return jac_com * self._lower[:, :, None]
 
-    def _terms(self, q, payload_kg: float, derivative: bool):
-        """Mass matrix, gravity torque and (optionally) the mass-matrix derivative."""
-        q = self._check_state(q, "q")
+    def _terms(self, q: np.ndarray, payload_kg: float, derivative: bool):
+        """Mass matrix, gravity torque and (optionally) the mass-matrix derivative at K nodes.
+
+        The sums over the bodies ``i`` of the module docstring are taken once per node:
+
+        * translation, with ``(w x a) . b = w . (a x b)``: the Gram matrix
+          ``G[j, a, l, b] = sum_i m_i A_vc^i[a, j] A_vc^i[b, l]`` (a batched matrix product)
+          gives ``sum_i m_i (A_vc^i)^T A_vc^i`` (its trace over ``a = b``) and
+          ``S[j, l] = sum_i m_i A_vc^i[:, j] x A_vc^i[:, l]``, and the derivative's half
+          ``sum_i m_i (d A_vc^i[:, j] / dq_k) . A_vc^i[:, l]`` is ``w_k . S[j, l]`` for
+          ``k < j`` and ``w_j . S[k, l]`` for ``k >= j``;
+        * rotation: body ``i`` sees the axes ``w_j`` of the joints ``j <= i``, so with the
+          suffix sums ``Isum_m = sum_{i >= m} R_i I_i R_i^T`` and
+          ``U[j, l] = Isum_{max(j, l)} w_l``, the rotational part of ``M`` is
+          ``w_j . U[j, l]``; of its derivative's half, the turning of the axis ``w_j``
+          (``k < j``) and of the inertias (``k <= i``) cancel for ``k <= j``, leaving
+          ``w_j . (w_k x U[k, l])`` for ``k > j``.
+
+        Parameters
+        ----------
+        q : (K, n) array, rad or m
+            Checked by :meth:`_check_states`.
+        payload_kg : float, kg
+        derivative : bool
+            Whether to compute ``dmass`` (else None).
+
+        Returns
+        -------
+        mass_matrix : (K, n, n) array
+        gravity_torque : (K, n) array
+        dmass : (K, n, n, n) array or None
+            ``dmass[node, j, l, k] = d M[j, l] / d q_k`` at that node.
+        """
         mass, z, w, p, c, inertia = self._kinematics(q, payload_kg)
-        jac_com, jac_ang = self._jacobians(z, w, p, c)
-        inertia_jac = np.einsum("iab,ijb->ija", inertia, jac_ang)  # R I R^T A_v, [i, j, xyz]
-        mass_matrix = np.einsum("i,ija,ika->jk", mass, jac_com, jac_com) + np.einsum(
-            "ija,ika->jk", jac_ang, inertia_jac
-        )
+        jac_com = self._com_jacobians(z, p, c)
+        nodes, n = q.shape
+        # G[node, (j, a), (l, b)] = sum_i m_i A_vc^i[a, j] A_vc^i[b, l]
+        by_body = jac_com.reshape(nodes, n, 3 * n)  # [node, i, (j, a)]
+        gram = np.matmul(by_body.transpose(0, 2, 1), mass[:, None] * by_body)
+        gram = gram.reshape(nodes, n, 3, n, 3)
+        # U[node, j, l] = (sum_{i >= max(j, l)} R_i I_i R_i^T) w_l
+        inertia_suffix = np.cumsum(inertia[:, ::-1], axis=1)[:, ::-1]
+        # [node, m, l, xyz]; the inertias are symmetric: w_l^T Isum_m = (Isum_m w_l)^T
+        inertia_axes = np.matmul(w[:, None], inertia_suffix)
+        idx = np.arange(n)
+        upper = inertia_axes[:, np.maximum.outer(idx, idx), idx[None, :]]  # [node, j, l, xyz]
+
+        rotational = (w[:, :, None, :] * upper).sum(axis=-1)  # w_j . U[j, l]
+        mass_matrix = np.einsum("njala->njl", gram) + rotational
         # reflected rotor inertia: constant, on the diagonal (no q derivative)
-        mass_matrix[np.diag_indices(self.nv)] += self.armature
-        gravity_torque = -np.einsum("i,ija,a->j", mass, jac_com, self.gravity)
+        mass_matrix[:, idx, idx] += self.armature
+        gravity_torque = -np.einsum("i,nij->nj", mass, jac_com @ self.gravity)
         if not derivative:
             return mass_matrix, gravity_torque, None
 
-        before = self._before[None, :, :, None]  # [., j, k, .]: k < j
-        # d A_vc^i[:, j] / dq_k, laid out [i, j, k, xyz]
-        turned = _cross(w[None, None, :, :], jac_com[:, :, None, :])  # w_k x A_vc^i[:, j]
-        swung = _cross(w[None, :, None, :], jac_com[:, None, :, :])  # w_j x A_vc^i[:, k]
-        djac_com = np.where(before, turned, swung)
-        djac_ang = np.where(before, _cross(w[None, None, :, :], jac_ang[:, :, None, :]), 0.0)
-
-        translational = np.einsum("i,ijka,ila->jlk", mass, djac_com, jac_com)
-        rotational = np.einsum("ijka,ila->jlk", djac_ang, inertia_jac)
-        # Turning of R_i I_i R_i^T by joint k <= i:
-        # A_j^T ([w_k]x I - I [w_k]x) A_l = A_j . (w_k x I A_l) + (A_l . (w_k x I A_j))
-        spin = _cross(w[None, None, :, :], inertia_jac[:, :, None, :])  # [i, l, k, xyz]
-        spin = spin * self._lower[:, None, :, None]
-        turning = np.einsum("ija,ilka->jlk", jac_ang, spin)
-        half = translational + rotational + turning
-        dmass = half + half.transpose(1, 0, 2)
+        moment = np.stack(  # S[node, j, l] = sum_i m_i A_vc^i[:, j] x A_vc^i[:, l]
+            [
+                gram[:, :, 1, :, 2] - gram[:, :, 2, :, 1],
+                gram[:, :, 2, :, 0] - gram[:, :, 0, :, 2],
+                gram[:, :, 0, :, 1] - gram[:, :, 1, :, 0],
+            ],
+            axis=-1,
+        )
+        # (S + w x U)[k, l]; its w x U part is the rotation's k > j (zero at k = j)
+        after = moment + _cross(w[:, :, None, :], upper)
+        # half[node, j, l, k] = w_k . S[j, l] (k < j),  w_j . (S + w x U)[k, l] (k >= j)
+        w_t = w.transpose(0, 2, 1)  # [node, xyz, k]
+        turned = np.matmul(moment.reshape(nodes, n * n, 3), w_t).reshape(nodes, n, n, n)
+        swung = np.matmul(w, after.reshape(nodes, n * n, 3).transpose(0, 2, 1))
+        swung = swung.reshape(nodes, n, n, n).transpose(0, 1, 3, 2)  # [node, j, k, l] -> l, k
+        half = np.where(self._before[:, None, :], turned, swung)
+        dmass = half + half.transpose(0, 2, 1, 3)
         return mass_matrix, gravity_torque, dmass
 
     # ------------------------------------------------------------------ public API
@@ -525,34 +626,39 @@ class RodriguesLagrangeModel:
 
         Parameters
         ----------
-        q : (n,) array, rad or m
+        q : (n,) or (K, n) array, rad or m
         payload_kg : float, kg
 
         Returns
         -------
-        (n, n) array, kg m^2 (kg for prismatic rows/columns), symmetric
+        (n, n) array, or (K, n, n); kg m^2 (kg for prismatic rows/columns), symmetric
         """
-        return self._terms(q, payload_kg, derivative=False)[0]
+        single, (q,) = self._check_states(q)
+        mass_matrix = self._terms(q, payload_kg, derivative=False)[0]
+        return mass_matrix[0] if single else mass_matrix
 
     def mass_matrix_derivative(self, q, payload_kg: float = 0.0) -> np.ndarray:
         """Analytic derivative of the mass matrix with respect to the joint coordinates.
 
         Parameters
         ----------
-        q : (n,) array, rad or m
+        q : (n,) or (K, n) array, rad or m
         payload_kg : float, kg
 
         Returns
         -------
-        (n, n, n) array
-            ``dM[i, j, k] = d M[i, j] / d q_k``.
+        (n, n, n) array, or (K, n, n, n)
+            ``dM[i, j, k] = d M[i, j] / d q_k`` (``dM[node, i, j, k]`` for K nodes).
         """
-        return self._terms(q, payload_kg, derivative=True)[2]
+        single, (q,) = self._check_states(q)
+        dmass = self._terms(q, payload_kg, derivative=True)[2]
+        return dmass[0] if single else dmass
 
     @staticmethod
     def _christoffel(dmass: np.ndarray, v: np.ndarray) -> np.ndarray:
-        mdot_v = np.einsum("ijk,j,k->i", dmass, v, v)
-        grad_energy = np.einsum("jki,j,k->i", dmass, v, v)
+        """``c = Mdot v - 1/2 d(v^T M v)/dq`` from ``dmass`` (K, n, n, n) and ``v`` (K, n)."""
+        mdot_v = np.einsum("nijk,nj,nk->ni", dmass, v, v)
+        grad_energy = np.einsum("njki,nj,nk->ni", dmass, v, v)
         return mdot_v - 0.5 * grad_energy
 
     def coriolis(self, q, v, payload_kg: float = 0.0) -> np.ndarray:
@@ -560,17 +666,18 @@ class RodriguesLagrangeModel:
 
         Parameters
         ----------
-        q : (n,) array, rad or m
-        v : (n,) array, rad/s or m/s
+        q : (n,) or (K, n) array, rad or m
+        v : array of the shape of q, rad/s or m/s
         payload_kg : float, kg
 
         Returns
         -------
-        (n,) array, N m (N for prismatic joints); gravity not included
+        (n,) or (K, n) array, N m (N for prismatic joints); gravity not included
         """
-        v = self._check_state(v, "v")
+        single, (q, v) = self._check_states(q, (v, "v"))
         dmass = self._terms(q, payload_kg, derivative=True)[2]
-        return self._christoffel(dmass, v)
+        coriolis = self._christoffel(dmass, v)
+        return coriolis[0] if single else coriolis
 
     def gravity_torque(self, q, payload_kg: float = 0.0) -> np.ndarray:
         """Joint torques that balance gravity, ``g(q) = dV/dq``.
@@ -580,59 +687,62 @@ class RodriguesLagrangeModel:
 
         Parameters
         ----------
-        q : (n,) array, rad or m
+        q : (n,) or (K, n) array, rad or m
         payload_kg : float, kg
 
         Returns
         -------
-        (n,) array, N m (N for prismatic joints)
+        (n,) or (K, n) array, N m (N for prismatic joints)
         """
-        return self._terms(q, payload_kg, derivative=False)[1]
+        single, (q,) = self._check_states(q)
+        gravity_torque = self._terms(q, payload_kg, derivative=False)[1]
+        return gravity_torque[0] if single else gravity_torque
 
     def inverse_dynamics(self, q, v, a, payload_kg: float = 0.0) -> np.ndarray:
-        """Joint torques ``tau = M(q) a + c(q, v) + g(q)``.
+        """Joint torques ``tau = M(q) a + c(q, v) + g(q)``, at one state or at K nodes at once.
 
         Parameters
         ----------
-        q : (n,) array, rad or m
-        v : (n,) array, rad/s or m/s
-        a : (n,) array, rad/s^2 or m/s^2
+        q : (n,) or (K, n) array, rad or m
+        v : array of the shape of q, rad/s or m/s
+        a : array of the shape of q, rad/s^2 or m/s^2
         payload_kg : float, kg
 
         Returns
         -------
-        (n,) array, N m (N for prismatic joints)
+        (n,) or (K, n) array, N m (N for prismatic joints)
         """
-        v = self._check_state(v, "v")
-        a = self._check_state(a, "a")
+        single, (q, v, a) = self._check_states(q, (v, "v"), (a, "a"))
         mass_matrix, gravity_torque, dmass = self._terms(q, payload_kg, derivative=True)
-        return mass_matrix @ a + self._christoffel(dmass, v) + gravity_torque
+        tau = np.einsum("njk,nk->nj", mass_matrix, a) + self._christoffel(dmass, v)
+        tau += gravity_torque
+        return tau[0] if single else tau
 
     def forward_dynamics(self, q, v, tau, payload_kg: float = 0.0) -> np.ndarray:
         """Joint accelerations ``a = M(q)^-1 (tau - c(q, v) - g(q))``.
 
         Parameters
         ----------
-        q : (n,) array, rad or m
-        v : (n,) array, rad/s or m/s
-        tau : (n,) array, N m (N for prismatic joints)
+        q : (n,) or (K, n) array, rad or m
+        v : array of the shape of q, rad/s or m/s
+        tau : array of the shape of q, N m (N for prismatic joints)
         payload_kg : float, kg
 
         Returns
         -------
-        (n,) array, rad/s^2 or m/s^2
+        (n,) or (K, n) array, rad/s^2 or m/s^2
         """
-        v = self._check_state(v, "v")
-        tau = self._check_state(tau, "tau")
+        single, (q, v, tau) = self._check_states(q, (v, "v"), (tau, "tau"))
         mass_matrix, gravity_torque, dmass = self._terms(q, payload_kg, derivative=True)
         rhs = tau - self._christoffel(dmass, v) - gravity_torque
         try:
-            return np.linalg.solve(mass_matrix, rhs)
+            accel = np.linalg.solve(mass_matrix, rhs[..., None])[..., 0]
         except np.linalg.LinAlgError as exc:
             raise ModelError(
                 "the mass matrix is singular: some joint moves no mass; "
                 "give its links an inertia or lock it"
             ) from exc
+        return accel[0] if single else accel
 
     def with_armature(self, armature) -> RodriguesLagrangeModel:
         """A copy whose joints carry the reflected rotor inertia ``armature`` ``(n,)``, kg m^2
