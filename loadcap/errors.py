@@ -26,8 +26,12 @@ class FrameNotFound(ModelError, KeyError):
     def __init__(self, name: str, available: list[str], what: str = "frame") -> None:
         self.name = name
         self.available = list(available)
+        self.what = what
         shown = ", ".join(self.available)
         super().__init__(f"unknown {what} {name!r}; the model has: {shown}")
+
+    def __reduce__(self):  # pickles (to and from other processes) with its own arguments
+        return (type(self), (self.name, self.available, self.what))
 
     def __str__(self) -> str:  # KeyError would otherwise quote the message
         return str(self.args[0])

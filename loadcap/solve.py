@@ -63,27 +63,32 @@ from .verify import dense_check, verify
 COARSE_MU_FLOOR = 1e-6
 
 
+def hand_model_arguments(task: Task) -> dict:
+    """``RodriguesLagrangeModel.from_urdf``'s arguments for the task's robot and payload."""
+    robot = task.robot
+    return {
+        "path": robot.urdf_path,
+        "payload_frame": robot.payload_frame,
+        "payload_com": task.payload.com_offset,
+        "payload_unit_inertia": task.payload.unit_inertia,
+        "locked_joints": robot.locked_joints or None,
+        "gravity": tuple(robot.model.gravity.linear),
+    }
+
+
 def hand_model(task: Task):
     """The Rodrigues-Lagrange model of the task's robot and payload shape, read from the
     URDF (independent of Pinocchio; raises a :class:`LoadcapError` when it cannot)."""
     from .dynamics.rodrigues_lagrange import RodriguesLagrangeModel
 
-    robot = task.robot
-    return RodriguesLagrangeModel.from_urdf(
-        robot.urdf_path,
-        payload_frame=robot.payload_frame,
-        payload_com=task.payload.com_offset,
-        payload_unit_inertia=task.payload.unit_inertia,
-        locked_joints=robot.locked_joints or None,
-        gravity=tuple(robot.model.gravity.linear),
-    )
+    return RodriguesLagrangeModel.from_urdf(**hand_model_arguments(task))
 
 
 def _import_hand_model_in_background() -> None:
-    """Start importing the Rodrigues-Lagrange model's module (yourdfpy and its mesh stack,
-    ~0.5 s) in a thread, so that it overlaps the solve instead of delaying the verification
-    (measured on robots/ur5.toml: verification 0.41 -> 0.05 s, the process 1.01 -> 0.92 s).
-    The import lock makes the verification's own import wait for it."""
+    """Start importing the Rodrigues-Lagrange model's module in a thread of this process,
+    where no child process builds the model (:mod:`~loadcap.dynamics.hand_process`): it
+    then interleaves with the solve rather than starting at the verification.  The import
+    lock makes the verification's own import wait for it."""
     import atexit
     import sys
     import threading
@@ -103,8 +108,19 @@ def _import_hand_model_in_background() -> None:
     atexit.register(thread.join)  # never cut an import short at the interpreter's exit
 
 
-def hand_model_for(task: Task):
-    """:func:`hand_model`, or None with the reason it could not be built."""
+def hand_model_for(task: Task, child=None):
+    """The cross-check model and why it is missing: ``(model or None, reason)``.
+
+    ``child`` (:func:`loadcap.dynamics.hand_process.start`) is a model being built in
+    another process; if that process failed, the model is built here instead."""
+    if child is not None:
+        try:
+            child.ready()
+            return child, ""
+        except LoadcapError as exc:
+            return None, str(exc)
+        except Exception:  # the child died (ChildGone) or broke down: build it here
+            pass
     try:
         return hand_model(task), ""
     except LoadcapError as exc:
@@ -303,6 +319,8 @@ class _Grids:
         self.offset = 0
         self.verification_s = 0.0
         self._hand = None
+        #: the cross-check model being built in another process (hand_process), or None
+        self.child = None
         self._judge: PayloadILP | None = None  # evaluates warm starts (no loop run)
         #: check points added inside the intervals, per grid (nodes -> times, s)
         self.extra_times: dict[int, np.ndarray] = {}
@@ -399,7 +417,9 @@ class _Grids:
     def hand(self):
         """The Rodrigues-Lagrange model (built once) and why it is missing."""
         if self._hand is None:
-            self._hand = hand_model_for(self.task) if self.settings.cross_check else (None, "")
+            self._hand = (
+                hand_model_for(self.task, self.child) if self.settings.cross_check else (None, "")
+            )
         return self._hand
 
     def verify(self, run: GridRun) -> Verdict:
@@ -410,6 +430,20 @@ class _Grids:
         finally:
             self.verification_s += time.perf_counter() - t0
 
+    def _checks(self, best, tau_lp):
+        """:func:`~loadcap.verify.verify` of ``best`` with the cross-check model; if the
+        process building that model died, it is built here and the checks run again."""
+        from .dynamics.hand_process import ChildGone
+
+        hand, why = self.hand()
+        args = (self.dynamics, self.task.actuators, best.trajectory, best.payload_kg, tau_lp)
+        try:
+            return (*verify(*args, self.settings, hand), why)
+        except ChildGone:
+            self.child, self._hand = None, None
+            hand, why = self.hand()
+            return (*verify(*args, self.settings, hand), why)
+
     def _verdict(self, run: GridRun) -> Verdict:
         best = run.outcome.iterate
         status, message = run.status, run.message
@@ -417,16 +451,7 @@ class _Grids:
             return Verdict(status, message, None, best.tau)
         tau_lp = best.tau_lp if best.tau_lp is not None else best.tau
         try:
-            hand, why = self.hand()
-            check, tau_check = verify(
-                self.dynamics,
-                self.task.actuators,
-                best.trajectory,
-                best.payload_kg,
-                tau_lp,
-                self.settings,
-                hand,
-            )
+            check, tau_check, why = self._checks(best, tau_lp)
         except KeyboardInterrupt:
             # the answer is kept, unverified: a Ctrl-C must not lose the result
             msg = "interrupted during the verification; not verified"
@@ -491,8 +516,24 @@ def solve(
         task = task.with_settings(**overrides)
     settings = task.settings
     check_solver(settings.lp_solver)
-    if settings.cross_check:
-        _import_hand_model_in_background()
+    child = None
+    if settings.cross_check and settings.starts <= 1:
+        # the cross-check model is built in another process meanwhile (hand_process)
+        from .dynamics import hand_process
+
+        child = hand_process.start(hand_model_arguments(task))
+        if child is None:
+            _import_hand_model_in_background()
+    try:
+        return _solve(task, initial, callback, clock, child)
+    finally:
+        if child is not None:
+            child.close()
+
+
+def _solve(task, initial, callback, clock, child) -> PayloadResult:
+    """:func:`solve` after the overrides, with the cross-check's ``child`` (or None)."""
+    settings = task.settings
     if settings.starts > 1:  # several starting trajectories, on a process pool
         from .multistart import solve_starts
 
@@ -518,6 +559,7 @@ def solve(
     )
 
     grids = _Grids(task, dynamics, boundary, callback, clock)
+    grids.child = child
 
     def start_on(nodes: int) -> Trajectory:
         return guess if nodes == settings.nodes else starting_on_grid(task, nodes, initial)
