@@ -51,6 +51,7 @@ import numpy as np
 
 from .ilp import ILPOutcome
 from .settings import SolverSettings
+from .status import Status
 from .trajectory import Trajectory, project_to_goal
 from .verify import RANGE_TOLERANCE, Verification
 
@@ -338,22 +339,25 @@ def solve_on_grids(
         if current.status in STOPS or purpose == "requested":
             break
         start = None
-        if current.status != "infeasible":
-            start = warm_start(current, schedule[j + 1], run, start_on)
+        try:
+            if current.status != "infeasible":
+                start = warm_start(current, schedule[j + 1], run, start_on)
+        except KeyboardInterrupt:  # between two grids: this grid's answer is the answer
+            current.status, current.message = "interrupted", Status.INTERRUPTED.text
+            break
         if start is None:
             # a coarse grid proves nothing about a finer one: the requested grid starts
             # afresh, or from the coarse grid's least violating iterate when that violates
             # the limits less (its restoration is then not repeated from the start)
             last = schedule[-1]
             if not run.spent():
-                runs.append(
-                    run(
-                        last,
-                        closer_start(current, last, run, start_on),
-                        "requested",
-                        grid_settings(settings, last, "requested"),
-                    )
-                )
+                try:
+                    fresh = closer_start(current, last, run, start_on)
+                except KeyboardInterrupt:
+                    current.status, current.message = "interrupted", Status.INTERRUPTED.text
+                    break
+                requested = grid_settings(settings, last, "requested")
+                runs.append(run(last, fresh, "requested", requested))
             break
     return runs
 

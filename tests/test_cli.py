@@ -620,9 +620,10 @@ def _terminate_after_first_line(argv, timeout=120):
 
 
 def test_sigterm_still_writes_the_result(tmp_path):
-    # 200 nodes of the UR5 task take ~200 LPs: the run is far from done after the first
+    # the UR5 task's classic form (free ends) at 200 nodes takes tens of subproblems: the
+    # run is far from done after the first (held, it stops at its holding bound in 2 LPs)
     out_file = tmp_path / "terminated.json"
-    argv = [*command(), "solve", UR5, "--nodes", "200", "--out", str(out_file)]
+    argv = [*command(), "solve", UR5, "--nodes", "200", "--ends", "free", "--out", str(out_file)]
     proc, first, out, err = _terminate_after_first_line(argv)
     assert first.startswith("iteration"), first
     assert proc.returncode == 1, err

@@ -353,3 +353,20 @@ def test_a_start_outside_the_ranges_is_never_the_warm_start(seed_task):
     q = np.asarray(result.q)
     assert np.all(q >= lower - 1e-9) and np.all(q <= upper + 1e-9)
     assert result.payload_kg > 0
+
+
+def test_an_interrupt_between_grids_keeps_the_coarse_answer(monkeypatch):
+    """Ctrl-C (or SIGTERM) while the coarse answer is moved onto the requested grid: the
+    result is the coarse grid's answer, status interrupted, not a lost run."""
+    import loadcap.continuation as continuation
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(continuation, "warm_start", interrupted)
+    task = loadcap.load_task(ROOT / "robots" / "yang3dof.toml").with_settings(nodes=40)
+    result = loadcap.solve(task)
+    assert result.status == "interrupted"
+    assert [g["purpose"] for g in result.grids] == ["coarse"]
+    assert result.payload_kg > 80.0  # the coarse grid's answer (86.1 kg at 11 nodes)
+    assert len(result.t) == result.grids[0]["nodes"]
