@@ -89,6 +89,7 @@ class KKTFactor:
             self._lu = spla.splu(sp.csc_matrix(matrix), permc_spec="COLAMD")
             return
         coo = sp.coo_matrix(matrix)
+        coo.sum_duplicates()  # one entry per (row, column): plain assignment below
         size = coo.shape[0]
         where = np.empty(size, dtype=np.int64)
         where[perm] = np.arange(size)
@@ -103,7 +104,7 @@ class KKTFactor:
         self.width = width
         # LAPACK's band storage with room for the pivoting's fill: (2 kl + ku + 1, M - 1)
         ab = np.zeros((3 * width + 1, last), order="F")
-        np.add.at(ab, (2 * width + rows[in_core] - cols[in_core], cols[in_core]), data[in_core])
+        ab[2 * width + rows[in_core] - cols[in_core], cols[in_core]] = data[in_core]
         lu, piv, info = lapack.dgbtrf(ab, width, width)
         if info != 0:
             raise RuntimeError(f"singular KKT matrix (gbtrf info {info})")
@@ -112,8 +113,8 @@ class KKTFactor:
         self.r = np.zeros(last)
         in_c = (cols == last) & (rows < last)
         in_r = (rows == last) & (cols < last)
-        np.add.at(self.c, rows[in_c], data[in_c])
-        np.add.at(self.r, cols[in_r], data[in_r])
+        self.c[rows[in_c]] = data[in_c]
+        self.r[cols[in_r]] = data[in_r]
         self.beta = float(np.sum(data[(rows == last) & (cols == last)]))
         self.inv_c = self._band_solve(self.c)
         schur = self.beta - float(self.r @ self.inv_c)

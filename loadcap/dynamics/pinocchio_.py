@@ -56,6 +56,13 @@ class Linearisation:
     w: np.ndarray
 
 
+def symmetric_from_upper(m: np.ndarray) -> np.ndarray:
+    """The symmetric matrices ``(..., n, n)`` whose upper triangles ``m`` holds (Pinocchio
+    fills only the upper triangle of the mass matrix)."""
+    n = m.shape[-1]
+    return np.where(np.triu(np.ones((n, n), dtype=bool)), m, np.swapaxes(m, -1, -2))
+
+
 def _as_nodes(x: np.ndarray, n: int, what: str = "joint values") -> np.ndarray:
     """``(n,)`` or ``(K, n)`` -> ``(K, n)``; anything else is an :class:`InputError`."""
     try:
@@ -250,11 +257,12 @@ class PinocchioDynamics:
         base, base_data = self._model, self._data
         for k in range(K):
             qk = cfg(q[k])
-            tau[k] = pin.rnea(model, data, qk, v[k], a[k])
-            dq[k], dv[k], m = pin.computeRNEADerivatives(model, data, qk, v[k], a[k])
-            da[k] = np.triu(m) + np.triu(m, 1).T
+            # the derivatives' pass computes the torques too (data.tau, armature included)
+            dq[k], dv[k], da[k] = pin.computeRNEADerivatives(model, data, qk, v[k], a[k])
+            tau[k] = data.tau
             y = pin.computeJointTorqueRegressor(base, base_data, qk, v[k], a[k]).reshape(n, -1)
             w[k] = y[:, self._cols] @ self._phi_unit
+        da = symmetric_from_upper(da)
         if not self._rnea_armature:
             tau += self.armature * a
             da += np.diag(self.armature)
@@ -276,7 +284,7 @@ class PinocchioDynamics:
         """Joint-space inertia matrix ``(n, n)``, kg m^2, by CRBA."""
         model, data = self._loaded(float(payload_kg))
         m = pin.crba(model, data, self.robot.configuration(q))
-        m = np.triu(m) + np.triu(m, 1).T
+        m = symmetric_from_upper(m)
         if not self._rnea_armature:  # crba and rnea agree on the armature (probed together)
             m += np.diag(self.armature)
         return m

@@ -60,7 +60,7 @@ import scipy.sparse as sp
 
 from ..errors import InputError
 from ..trajectory import CheckPoints
-from .pinocchio_ import PinocchioDynamics, _as_nodes
+from .pinocchio_ import PinocchioDynamics, _as_nodes, symmetric_from_upper
 
 if TYPE_CHECKING:  # transcription imports the dynamics: no import at run time
     from ..transcription import Layout
@@ -103,14 +103,6 @@ def unit_payload_model(dynamics: PinocchioDynamics) -> pin.Model:
         dynamics.payload.inertia(1.0)
     )
     return model
-
-
-def _symmetric(m: np.ndarray) -> np.ndarray:
-    """Pinocchio fills the upper triangle of the mass matrix only: the whole matrix, for
-    ``(..., n, n)`` arrays of them."""
-    n = m.shape[-1]
-    return np.where(np.triu(np.ones((n, n), dtype=bool)), m, np.swapaxes(m, -1, -2))
-
 
 
 def lagrangian_hessian(
@@ -186,7 +178,7 @@ def _position_sweep(model: pin.Model, robot, q, v, a) -> np.ndarray:
         vc, ac, out, cfg = v[c], a[c], raw[c], configs[c]
         for k in range(2 * n):
             out[k] = rnea_derivatives(model, data, cfg[k], vc, ac)
-    raw[:, :, 2] = _symmetric(raw[:, :, 2])
+    raw[:, :, 2] = symmetric_from_upper(raw[:, :, 2])
     return (raw[:, :n] - raw[:, n:]) / (2 * Q_STEP)
 
 
@@ -228,7 +220,7 @@ def payload_gradient(
         dq, dv, m = pin.computeRNEADerivatives(model, data, cfg(q[c]), v[c], a[c])
         out[c, :n] = lam[c] @ dq
         out[c, n : 2 * n] = lam[c] @ dv
-        out[c, 2 * n :] = _symmetric(m) @ lam[c]
+        out[c, 2 * n :] = symmetric_from_upper(m) @ lam[c]
     return out
 
 
