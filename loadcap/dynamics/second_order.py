@@ -214,14 +214,12 @@ def payload_gradient(
     C, n = q.shape
     model = unit_payload_model(dynamics)
     data = model.createData()
-    cfg = dynamics.robot.configuration
-    out = np.empty((C, 3 * n))
+    configs = dynamics.robot.configurations(q)
+    raw = np.empty((C, 3, n, n))  # [c, (dw/dq, dw/dv, dw/da)]
     for c in range(C):
-        dq, dv, m = pin.computeRNEADerivatives(model, data, cfg(q[c]), v[c], a[c])
-        out[c, :n] = lam[c] @ dq
-        out[c, n : 2 * n] = lam[c] @ dv
-        out[c, 2 * n :] = symmetric_from_upper(m) @ lam[c]
-    return out
+        raw[c] = pin.computeRNEADerivatives(model, data, configs[c], v[c], a[c])
+    raw[:, 2] = symmetric_from_upper(raw[:, 2])
+    return np.einsum("cr,ckrj->ckj", lam, raw).reshape(C, 3 * n)
 
 
 def stencil_matrix(layout: Layout, points: CheckPoints) -> sp.csr_matrix:
