@@ -308,48 +308,100 @@ def actuator_rows(
     ct = c_tau / rhs  # (R, n)
     cv = c_v / rhs
     use = row_use(c_tau, c_v, rhs, lin.tau, v)  # (C, R, n)
-    row = np.arange(C * R * n).reshape(C, R, n)
-    jj = np.arange(n)[None, None, None, :]
-    row4 = np.broadcast_to(row[..., None], (C, R, n, n))
-    coef = ct[None, :, :, None]  # (1, R, n, 1)
-    column_of = {"q": layout.q, "v": layout.v, "a": layout.a}
-    blocks = []
-    i3 = np.broadcast_to(np.arange(n)[None, None, :], (C, R, n))
-    c3 = np.broadcast_to(np.arange(C)[:, None, None], (C, R, n))
+    pattern = _row_pattern(layout, points, R)
+    values = np.concatenate(_actuator_values(layout, lin, ct, cv, points))
+    data = np.bincount(pattern.slot, weights=values, minlength=pattern.indices.size)
+    # copies: eliminate_zeros (and the callers) may change the structure in place
+    structure = (data, pattern.indices.copy(), pattern.indptr.copy())
+    G = sp.csr_matrix(structure, shape=(C * R * n, layout.size))
+    G.eliminate_zeros()
+    return G, (1.0 - use).reshape(-1), use
+
+
+def _actuator_values(layout: Layout, lin: Linearisation, ct, cv, points: CheckPoints) -> list:
+    """The entries of the actuator rows, in :func:`_actuator_entries`' order."""
+    C, (R, n) = points.count, ct.shape
+    out = []
     if layout.torques:
-        # c_tau dtau_ci on the torque column; the dynamics are in torque_rows
-        vals = np.broadcast_to(ct[None], (C, R, n))
-        blocks.append((row.reshape(-1), layout.tau(c3, i3).reshape(-1), vals.reshape(-1)))
+        out.append(np.broadcast_to(ct[None], (C, R, n)).reshape(-1))
     else:
+        coef = ct[None, :, :, None]  # (1, R, n, 1)
         for kind, D in (("q", lin.dtau_dq), ("v", lin.dtau_dv), ("a", lin.dtau_da)):
             base = coef * D[:, None, :, :]  # (C, R, n, n)
-            for src, idx, weight in points.stencil[kind]:
-                cols = np.broadcast_to(column_of[src](idx[:, None, None, None], jj), (C, R, n, n))
-                vals = base * weight[:, None, None, None]
-                blocks.append((row4.reshape(-1), cols.reshape(-1), vals.reshape(-1)))
-        # mass column
-        blocks.append(
-            (
-                row.reshape(-1),
-                np.zeros(row.size, dtype=int),
-                (ct[None] * lin.w[:, None, :]).reshape(-1),
-            )
-        )
-    # speed term c_v dv_ci, through the rate stencil
-    for src, idx, weight in points.stencil["v"]:
-        k3 = np.broadcast_to(idx[:, None, None], (C, R, n))
-        vals = cv[None] * weight[:, None, None]
-        blocks.append((row.reshape(-1), column_of[src](k3, i3).reshape(-1), vals.reshape(-1)))
+            for _, _, weight in points.stencil[kind]:
+                out.append((base * weight[:, None, None, None]).reshape(-1))
+        out.append((ct[None] * lin.w[:, None, :]).reshape(-1))  # mass column
+    for _, _, weight in points.stencil["v"]:  # speed term c_v dv_ci, through the stencil
+        out.append((cv[None] * weight[:, None, None]).reshape(-1))
     if layout.restoration:
-        blocks.append(
-            (row.reshape(-1), (layout.s_start + c3 * n + i3).reshape(-1), -np.ones(row.size))
-        )
-    r_all = np.concatenate([b[0] for b in blocks])
-    c_all = np.concatenate([b[1] for b in blocks])
-    v_all = np.concatenate([b[2] for b in blocks])
-    keep = v_all != 0.0
-    G = sp.csr_matrix((v_all[keep], (r_all[keep], c_all[keep])), shape=(C * R * n, layout.size))
-    return G, (1.0 - use).reshape(-1), use
+        out.append(-np.ones(C * R * n))
+    return out
+
+
+def _actuator_entries(layout: Layout, points: CheckPoints, R: int) -> tuple[list, list]:
+    """Rows and columns of the actuator rows' entries, block by block (the values come
+    from :func:`_actuator_values`, in the same order)."""
+    C, n = points.count, layout.n
+    row = np.arange(C * R * n).reshape(C, R, n)
+    jj = np.arange(n)[None, None, None, :]
+    row4 = np.broadcast_to(row[..., None], (C, R, n, n)).reshape(-1)
+    column_of = {"q": layout.q, "v": layout.v, "a": layout.a}
+    i3 = np.broadcast_to(np.arange(n)[None, None, :], (C, R, n))
+    c3 = np.broadcast_to(np.arange(C)[:, None, None], (C, R, n))
+    rows, cols = [], []
+    if layout.torques:
+        # c_tau dtau_ci on the torque column; the dynamics are in torque_rows
+        rows.append(row.reshape(-1))
+        cols.append(layout.tau(c3, i3).reshape(-1))
+    else:
+        for kind in ("q", "v", "a"):
+            for src, idx, _ in points.stencil[kind]:
+                node = np.broadcast_to(idx[:, None, None, None], (C, R, n, 1))
+                rows.append(row4)
+                cols.append(np.broadcast_to(column_of[src](node, jj), (C, R, n, n)).reshape(-1))
+        rows.append(row.reshape(-1))
+        cols.append(np.zeros(row.size, dtype=int))  # mass column
+    for src, idx, _ in points.stencil["v"]:
+        rows.append(row.reshape(-1))
+        cols.append(column_of[src](np.broadcast_to(idx[:, None, None], (C, R, n)), i3).reshape(-1))
+    if layout.restoration:
+        rows.append(row.reshape(-1))
+        cols.append((layout.s_start + c3 * n + i3).reshape(-1))
+    return rows, cols
+
+
+@dataclass
+class _RowPattern:
+    """CSR structure of the actuator rows of one layout and set of check points:
+    ``slot[e]`` is entry ``e``'s place in ``indices`` (duplicates share one)."""
+
+    points: CheckPoints
+    slot: np.ndarray
+    indices: np.ndarray
+    indptr: np.ndarray
+
+
+_PATTERNS: dict[tuple, _RowPattern] = {}
+
+
+def _row_pattern(layout: Layout, points: CheckPoints, R: int) -> _RowPattern:
+    """The structure of :func:`actuator_rows`' matrix, built once per layout, check
+    points and row count (the loop and the interior-point phase rebuild the rows about
+    every iterate: only the values change)."""
+    key = (layout, id(points), R)
+    cached = _PATTERNS.get(key)
+    if cached is not None and cached.points is points:
+        return cached
+    rows, cols = _actuator_entries(layout, points, R)
+    flat = np.concatenate(rows).astype(np.int64) * layout.size + np.concatenate(cols)
+    unique, slot = np.unique(flat, return_inverse=True)
+    count = points.count * R * layout.n
+    indptr = np.searchsorted(unique // layout.size, np.arange(count + 1)).astype(np.int32)
+    pattern = _RowPattern(points, slot.reshape(-1), (unique % layout.size).astype(np.int32), indptr)
+    if len(_PATTERNS) >= 16:
+        _PATTERNS.pop(next(iter(_PATTERNS)))
+    _PATTERNS[key] = pattern
+    return pattern
 
 
 def midpoint_range_rows(

@@ -256,6 +256,31 @@ def test_midpoint_rows_match_finite_differences(seed, scheme):
     )
 
 
+def test_actuator_rows_reuse_their_structure_safely(seed):
+    """The rows' sparsity structure is built once per layout and check points and reused
+    (only the values change between iterates): a second iterate's matrix is the one a
+    fresh structure gives, even after a caller changed the first matrix in place."""
+    from loadcap.trajectory import check_points
+
+    task, dyn = seed
+    traj = quintic(task.start, task.goal, task.duration, K, "trapezoid")
+    points = check_points(K, task.duration, "trapezoid", midpoints=True)
+    layout = Layout(K, 3, checks=points.count)
+    states = points.states(traj)
+    lin = dyn.linearise(*states, 5.0)
+    first, _, _ = actuator_rows(layout, lin, states[1], task.actuators, points)
+    first.data[:] = 0.0
+    first.eliminate_zeros()  # changes indices and indptr in place
+    moved = loadcap.Trajectory(traj.t, traj.q * 0.9, traj.v * 0.9, traj.a * 0.9, "trapezoid")
+    states = points.states(moved)
+    lin = dyn.linearise(*states, 7.0)
+    reused, _, _ = actuator_rows(layout, lin, states[1], task.actuators, points)
+    fresh_points = check_points(K, task.duration, "trapezoid", midpoints=True)  # a new key
+    fresh, _, _ = actuator_rows(layout, lin, states[1], task.actuators, fresh_points)
+    assert reused.nnz == fresh.nnz > 0
+    assert abs(reused - fresh).max() == 0.0
+
+
 def test_torque_columns_give_the_same_lp(seed):
     """Torques as columns tied by equality rows, or substituted: one LP, one optimum."""
     from loadcap.trajectory import check_points
