@@ -251,10 +251,13 @@ def build_eqp(
     boundary: Boundary,
     points: CheckPoints,
     holding=None,
+    exact_rhs: bool = False,
 ):
     """The linearised problem about ``(trajectory, payload_kg)`` without a trust region:
     the LP of :func:`~loadcap.transcription.build_lp` in the columns ``(m, q, v, a)``
-    (torques substituted), its bounds only the joint ranges and ``m >= 0``.
+    (torques substituted), its bounds only the joint ranges and ``m >= 0``.  With
+    ``exact_rhs`` the linear rows keep right-hand sides below 0 where the iterate exceeds
+    them (:attr:`Layout.exact_rhs`; an infeasible start of the interior-point phase).
 
     Returns
     -------
@@ -263,7 +266,7 @@ def build_eqp(
     layout : Layout
     """
     K, n = trajectory.nodes, trajectory.n
-    layout = Layout(K, n, checks=points.count)
+    layout = Layout(K, n, checks=points.count, exact_rhs=exact_rhs)
     unit = TrustRegion(1.0, 1.0, 1.0, 1.0, 1.0)
     problem = build_lp(
         layout, trajectory, payload_kg, lin, actuators, boundary, unit, points=points,

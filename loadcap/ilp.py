@@ -83,6 +83,10 @@ INTERIOR_AFTER_LPS = 10
 INTERIOR_RESTORATION = 0.01
 
 
+#: a coarse grid's restoration stops when RESTORE_WINDOW accepted LPs cut its mean violation
+#: by less than RESTORE_CREEP together (UR10 fast transfer at 26 nodes: 21 LPs at 0.5 % each)
+RESTORE_WINDOW = 3
+RESTORE_CREEP = 0.05
 #: an iterate within this relative distance of the holding bound carries it
 HOLDING_BOUND_RTOL = 1e-9
 AT_HOLDING_BOUND = (
@@ -304,6 +308,9 @@ class PayloadILP:
         #: the interior-point phase's last barrier parameter, relative to the payload (a
         #: coarse grid's answer is only a start: it stops earlier)
         self.interior_mu_floor = 1e-10
+        #: a coarse grid of a continuation (its answer only starts the next grid): its
+        #: restoration gives up once it creeps (:meth:`_restoration_creeps`)
+        self.coarse = False
         self._points: CheckPoints | None = None
         #: rows of the ends where the payload is held at rest (none in the classic form)
         self.holding = (
@@ -692,13 +699,11 @@ class PayloadILP:
         phase, which takes the excess back while it optimises, instead of the restoration
         LPs (which drop the payload to zero first, then climb back: measured 25 LPs a
         re-solve on a Panda lift)."""
-        s = self.settings
         if stop_when_feasible or not self._interior_available():
             return False
-        # the linear rows (ranges, control points) hold d = 0 feasible by construction
-        # (their right-hand sides are clipped at zero): the phase could not see their excess
-        c = loop.current.carried
-        if c.control_violation > s.violation_tolerance or c.range_violation > 1e-9:
+        # the phase sees the linear rows' excess (control points: their true right-hand
+        # sides, Layout.exact_rhs); a start outside a joint range stays with the LPs
+        if loop.current.carried.range_violation > 1e-9:
             return False
         return -loop.restore_merit <= INTERIOR_RESTORATION
 
@@ -778,6 +783,8 @@ class PayloadILP:
         payload_phase = loop.phase == "payload"
         if loop.phase == "restore" and step.stationary:
             return "infeasible", ""
+        if loop.phase == "restore" and self.coarse and self._restoration_creeps(loop):
+            return "infeasible", ""
         if payload_phase and step.stationary and loop.sigma > 0:
             loop.sigma = 0.0  # the proximal QP's gain understates the LP's: confirm with LPs
             return None
@@ -807,6 +814,18 @@ class PayloadILP:
         if loop.trust.radius < s.min_trust_radius:
             return "stalled", ""
         return None
+
+    def _restoration_creeps(self, loop: _Loop) -> bool:
+        """The last :data:`RESTORE_WINDOW` restoration LPs, all accepted, cut the mean
+        violation by less than :data:`RESTORE_CREEP` (relative) together: on a coarse grid
+        the finer one is better placed to finish (a coarse grid proves nothing about it)."""
+        recent = loop.history[-RESTORE_WINDOW - 1 :]
+        if len(recent) <= RESTORE_WINDOW or any(
+            r.phase != "restore" or not r.accepted for r in recent
+        ):
+            return False
+        first, last = recent[0].violation, recent[-1].violation
+        return first - last < RESTORE_CREEP * first
 
     def _at_holding_bound(self, it: Iterate) -> bool:
         """``it`` carries the holding bound (relative 1e-9) with every limit held and the

@@ -153,12 +153,14 @@ class InteriorPoint:
         self.cv = c_v / rhs
 
     # ------------------------------------------------------------------ set-up
-    def _setup(self, trajectory: Trajectory, payload_kg: float) -> None:
-        """Fix the linear parts (equalities, linear rows, bounds) about the start."""
+    def _setup(self, trajectory: Trajectory, payload_kg: float, exact_rhs: bool) -> None:
+        """Fix the linear parts (equalities, linear rows, bounds) about the start; with
+        ``exact_rhs`` the linear rows' excess at the start is kept (an infeasible start)."""
         points = self.points
         lin = self.dynamics.linearise(*points.states(trajectory), payload_kg)
         system, layout = build_eqp(
-            trajectory, payload_kg, lin, self.actuators, self.boundary, points, self.holding
+            trajectory, payload_kg, lin, self.actuators, self.boundary, points, self.holding,
+            exact_rhs=exact_rhs,
         )
         self.layout = layout
         self.x0 = layout.pack(trajectory, payload_kg)
@@ -259,7 +261,7 @@ class InteriorPoint:
             ``max(true slack, mu / z)`` and the filter takes the excess back.
         """
         clock = time.perf_counter()
-        self._setup(trajectory, payload_kg)
+        self._setup(trajectory, payload_kg, exact_rhs=infeasible_start)
         it = self._start(payload_kg, mu_start, duals, infeasible_start)
         if it is None:
             return InteriorOutcome(trajectory, payload_kg, 0, "start not interior")

@@ -370,6 +370,7 @@ class _Grids:
         ilp.extra_check_times = self._check_times(int(nodes))
         if purpose == "coarse":
             ilp.interior_mu_floor = COARSE_MU_FLOOR
+            ilp.coarse = True
         try:
             outcome = ilp.run(start)
         except Exception as exc:

@@ -88,6 +88,10 @@ class Layout:
     torques : bool
         Torque columns ``tau_c`` (C n), tied to the state by the linearised inverse
         dynamics as equality rows; the actuator rows then hold two entries each.
+    exact_rhs : bool
+        The linear rows (ranges between nodes, control points, holding) keep their true
+        right-hand sides, negative where the iterate exceeds them, instead of clipped at 0
+        (the interior-point phase's infeasible start takes such an excess back).
     """
 
     nodes: int
@@ -97,6 +101,12 @@ class Layout:
     damped: bool = False
     checks: int = 0
     torques: bool = False
+    exact_rhs: bool = False
+
+    def clipped(self, h: np.ndarray) -> np.ndarray:
+        """``h`` clipped at 0 (an iterate a hair outside, round-off, keeps ``d = 0``
+        feasible), unless :attr:`exact_rhs`."""
+        return h if self.exact_rhs else np.maximum(h, 0.0)
 
     @property
     def block(self) -> int:
@@ -431,8 +441,8 @@ def midpoint_range_rows(
     h_upper = (boundary.upper[finite][None, :] - q_c[:, finite]).reshape(-1)
     h_lower = (q_c[:, finite] - boundary.lower[finite][None, :]).reshape(-1)
     # an iterate a hair outside (round-off) must keep d = 0 feasible
-    return sp.vstack([upper_rows, -upper_rows], format="csr"), np.maximum(
-        np.concatenate([h_upper, h_lower]), 0.0
+    return sp.vstack([upper_rows, -upper_rows], format="csr"), layout.clipped(
+        np.concatenate([h_upper, h_lower])
     )
 
 
@@ -451,7 +461,7 @@ def holding_rows(
         (s[keep], (np.arange(count), np.zeros(count, dtype=int))), shape=(count, layout.size)
     )
     # an iterate a hair over a holding row (round-off) must keep d = 0 feasible
-    return G, np.maximum(1.0 - g[keep] - s[keep] * payload_kg, 0.0)
+    return G, layout.clipped(1.0 - g[keep] - s[keep] * payload_kg)
 
 
 def _empty_rows(layout: Layout) -> tuple[sp.csr_matrix, np.ndarray]:
@@ -515,7 +525,7 @@ def speed_control_rows(
         shape=(row.size, layout.size),
     )
     h = (1.0 - use).reshape(-1)
-    return G, (h if layout.restoration else np.maximum(h, 0.0))
+    return G, (h if layout.restoration else layout.clipped(h))
 
 
 def range_control_rows(
@@ -560,8 +570,8 @@ def range_control_rows(
     )
     h_upper = (boundary.upper[finite][None, :] - control).reshape(-1)
     h_lower = (control - boundary.lower[finite][None, :]).reshape(-1)
-    return sp.vstack([upper_rows, -upper_rows], format="csr"), np.maximum(
-        np.concatenate([h_upper, h_lower]), 0.0
+    return sp.vstack([upper_rows, -upper_rows], format="csr"), layout.clipped(
+        np.concatenate([h_upper, h_lower])
     )
 
 

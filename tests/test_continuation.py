@@ -351,7 +351,9 @@ def test_a_start_outside_the_ranges_is_never_the_warm_start(seed_task):
     result = loadcap.solve(task, simulate=False)
     assert result.status == "converged", result.message
     q = np.asarray(result.q)
-    assert np.all(q >= lower - 1e-9) and np.all(q <= upper + 1e-9)
+    # within the loop's range tolerance at the nodes (1e-6 rad: PayloadILP.merit); the
+    # interior-point phase's rows are shifted by 1e-7 (measured here: 5e-8 rad past -pi/2)
+    assert np.all(q >= lower - 1e-6) and np.all(q <= upper + 1e-6)
     assert result.payload_kg > 0
 
 
@@ -370,3 +372,54 @@ def test_an_interrupt_between_grids_keeps_the_coarse_answer(monkeypatch):
     assert [g["purpose"] for g in result.grids] == ["coarse"]
     assert result.payload_kg > 80.0  # the coarse grid's answer (86.1 kg at 11 nodes)
     assert len(result.t) == result.grids[0]["nodes"]
+
+
+def _restore_record(iteration: int, violation: float, accepted: bool = True):
+    from loadcap.ilp import IterationRecord
+
+    return IterationRecord(
+        iteration, "restore", 0.0, 1e-3, 1e-3, 1.0, accepted, 1.0, 0.1, violation, "Solved", 0.0
+    )
+
+
+@pytest.mark.parametrize(
+    ("violations", "accepted", "creeps"),
+    [
+        ([1.0, 0.99, 0.985, 0.98], True, True),  # 2 % over three LPs: creeping
+        ([1.0, 0.9, 0.8, 0.7], True, False),  # 30 %: still restoring
+        ([1.0, 0.99, 0.985, 0.98], False, False),  # a rejected LP: the trust region works
+        ([0.99, 0.985, 0.98], True, False),  # too few LPs to judge
+    ],
+)
+def test_restoration_creeps_on_its_last_lps(violations, accepted, creeps):
+    from loadcap.ilp import RESTORE_CREEP, RESTORE_WINDOW, PayloadILP
+
+    history = [_restore_record(k + 1, v) for k, v in enumerate(violations)]
+    if not accepted:
+        history[-2].accepted = False
+    assert RESTORE_WINDOW == 3 and RESTORE_CREEP == 0.05  # the cases above are cut for these
+    loop = SimpleNamespace(history=history)
+    assert PayloadILP._restoration_creeps(SimpleNamespace(), loop) is creeps
+
+
+@pytest.mark.slow
+def test_a_creeping_coarse_restoration_hands_over_to_the_requested_grid():
+    """UR10 fast transfer (0.75 s, quick form): infeasible on the 26-node grid; its
+    restoration crept for 21 LPs at ~0.5 % each before it hands over. IPOPT on the same
+    100-node problem: 0.98622 kg (benchmarks/results/vs_ipopt.md)."""
+    task = loadcap.task_from_dict(
+        {
+            "robot": {"name": "ur10", "payload_frame": "tool0"},
+            "actuators": {"model": "box"},
+            "motion": {
+                "start_deg": [0, -90, 90, -90, -90, 0],
+                "goal_deg": [90, -60, 60, -90, -90, 0],
+                "duration_s": 0.75,
+            },
+        }
+    )
+    result = loadcap.solve(task)
+    coarse, requested = result.grids
+    assert coarse["status"] == "infeasible" and coarse["subproblems"] <= 20
+    assert result.status == "converged"
+    assert result.payload_kg == pytest.approx(0.98622, rel=1e-4)

@@ -362,3 +362,21 @@ def test_torque_rows_match_finite_differences(seed):
     assert np.abs(A @ d).max() < 1e-6 * scale
     d[sl["tau"]] = 0.0
     assert np.abs(A @ d).max() > 1e-3 * scale
+
+
+def test_exact_rhs_keeps_the_linear_rows_excess():
+    """A UR5 trajectory over its speed limits at the control points: the LP's rows clip
+    the excess at 0 (d = 0 feasible); with exact_rhs they keep 1 - use, negative there."""
+    from loadcap.capacity import control_speed_use
+    from loadcap.transcription import speed_control_rows
+
+    task = loadcap.load_task(ROOT / "robots" / "ur5.toml")
+    traj = quintic(task.start, task.goal, 0.05 * task.duration, K, "trapezoid")  # too fast
+    _, h_clipped = speed_control_rows(Layout(K, 6), traj, task.actuators)
+    _, h_exact = speed_control_rows(Layout(K, 6, exact_rhs=True), traj, task.actuators)
+    assert h_exact.min() < -0.5  # well over the limit somewhere
+    np.testing.assert_array_equal(h_clipped, np.maximum(h_exact, 0.0))
+    # the exact rows are 1 - use at the control points (capacity's own computation)
+    use = control_speed_use(traj, task.actuators)
+    use = use[np.isfinite(use)]
+    np.testing.assert_allclose(np.sort(h_exact), np.sort(1.0 - use), atol=1e-12)
