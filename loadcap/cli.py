@@ -579,7 +579,8 @@ def plot(result, directory: str, formats: tuple[str, ...]) -> bool:
 def cmd_solve(args) -> int:
     from .dynamics import hand_process
 
-    hand_process.start_early()  # the cross-check's imports overlap ours (on another core)
+    if (getattr(args, "starts", None) or 1) <= 1:  # several starts solve in other processes
+        hand_process.start_early()  # the cross-check's imports overlap ours (another core)
     from .solve import solve
 
     _check_out_path(args.out)
