@@ -174,17 +174,12 @@ class Robot:
                 f"joint coordinates: expected {self.model.nv} values (one per degree of freedom "
                 f"of {self.name!r}), got shape {theta.shape}"
             )
-        if not self._continuous:
-            return theta.copy()
-        q = np.empty(self.model.nq)
-        q[self._plain_q] = theta[self._plain_v]
-        q[self._cont_q] = np.cos(theta[self._cont_v])
-        q[self._cont_q + 1] = np.sin(theta[self._cont_v])
-        return q
+        return self.configurations(theta[None])[0]
 
     def configurations(self, theta: np.ndarray) -> np.ndarray:
-        """Pinocchio configurations ``(K, nq)`` of joint coordinates ``theta`` ``(K, n)``
-        (:meth:`configuration` row by row, in one array operation)."""
+        """Pinocchio configurations ``(K, nq)`` of joint coordinates ``theta`` ``(K, n)``:
+        each continuous joint's angle becomes ``(cos, sin)``, the other coordinates are
+        copied (:meth:`configuration` is the one-state case)."""
         theta = np.asarray(theta, dtype=float)
         if theta.ndim != 2 or theta.shape[1] != self.model.nv:
             raise InputError(

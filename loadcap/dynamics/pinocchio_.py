@@ -192,9 +192,8 @@ class PinocchioDynamics:
         tau_robot = np.empty_like(q)
         w = np.empty_like(q)
         model, data = self._model, self._data
-        cfg = self.robot.configuration
-        for k in range(q.shape[0]):
-            qk = cfg(q[k])
+        configs = self.robot.configurations(q)
+        for k, qk in enumerate(configs):
             tau_robot[k] = pin.rnea(model, data, qk, v[k], a[k])
             y = pin.computeJointTorqueRegressor(model, data, qk, v[k], a[k]).reshape(n, -1)
             w[k] = y[:, self._cols] @ self._phi_unit
@@ -220,10 +219,9 @@ class PinocchioDynamics:
         n = self.n
         q, v, a = _nodes(q, v, a, n)
         model, data = self._loaded(float(payload_kg))
-        cfg = self.robot.configuration
         tau = np.empty_like(q)
-        for k in range(q.shape[0]):
-            tau[k] = pin.rnea(model, data, cfg(q[k]), v[k], a[k])
+        for k, qk in enumerate(self.robot.configurations(q)):
+            tau[k] = pin.rnea(model, data, qk, v[k], a[k])
         if not self._rnea_armature:
             tau += self.armature * a
         return tau[0] if single else tau
@@ -248,15 +246,13 @@ class PinocchioDynamics:
         q, v, a = _nodes(q, v, a, n)
         K = q.shape[0]
         model, data = self._loaded(float(payload_kg))
-        cfg = self.robot.configuration
         tau = np.empty((K, n))
         dq = np.empty((K, n, n))
         dv = np.empty((K, n, n))
         da = np.empty((K, n, n))
         w = np.empty((K, n))
         base, base_data = self._model, self._data
-        for k in range(K):
-            qk = cfg(q[k])
+        for k, qk in enumerate(self.robot.configurations(q)):
             # the derivatives' pass computes the torques too (data.tau, armature included)
             dq[k], dv[k], da[k] = pin.computeRNEADerivatives(model, data, qk, v[k], a[k])
             tau[k] = data.tau
