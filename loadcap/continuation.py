@@ -338,24 +338,22 @@ def solve_on_grids(
         runs.append(current)
         if current.status in STOPS or purpose == "requested":
             break
-        start = None
-        try:
+        last = schedule[-1]
+        fresh = None
+        try:  # between two grids a Ctrl-C leaves this grid's answer as the answer
+            start = None
             if current.status != "infeasible":
                 start = warm_start(current, schedule[j + 1], run, start_on)
-        except KeyboardInterrupt:  # between two grids: this grid's answer is the answer
+            if start is None and not run.spent():
+                # a coarse grid proves nothing about a finer one: the requested grid starts
+                # afresh, or from the coarse grid's least violating iterate when that
+                # violates the limits less (its restoration is then not repeated)
+                fresh = closer_start(current, last, run, start_on)
+        except KeyboardInterrupt:
             current.status, current.message = "interrupted", Status.INTERRUPTED.text
             break
         if start is None:
-            # a coarse grid proves nothing about a finer one: the requested grid starts
-            # afresh, or from the coarse grid's least violating iterate when that violates
-            # the limits less (its restoration is then not repeated from the start)
-            last = schedule[-1]
-            if not run.spent():
-                try:
-                    fresh = closer_start(current, last, run, start_on)
-                except KeyboardInterrupt:
-                    current.status, current.message = "interrupted", Status.INTERRUPTED.text
-                    break
+            if fresh is not None:
                 requested = grid_settings(settings, last, "requested")
                 runs.append(run(last, fresh, "requested", requested))
             break
