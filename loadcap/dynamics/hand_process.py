@@ -43,7 +43,8 @@ _early: ChildModel | None = None
 
 def _serve(connection) -> None:
     """The child: import the model's module, build the model from the arguments the parent
-    sends, answer torque requests until told to stop."""
+    sends, answer torque requests until told to stop (any other request) or the parent is
+    gone."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is the parent's to handle
@@ -54,11 +55,8 @@ def _serve(connection) -> None:
         failure: BaseException | None = _portable(exc)
     else:
         failure = None
-    try:
-        request = connection.recv()
-    except (EOFError, OSError):
-        return
-    if request[0] != "build":
+    request = _receive(connection)
+    if request is None or request[0] != "build":
         return
     try:
         if failure is not None:
@@ -68,19 +66,21 @@ def _serve(connection) -> None:
     except BaseException as exc:  # the model's own refusal (a LoadcapError) or a breakdown
         connection.send(("error", _portable(exc)))
         return
-    while True:
-        try:
-            request = connection.recv()
-        except (EOFError, OSError):
-            return
-        if request[0] != "torques":
-            return
+    while (request := _receive(connection)) is not None and request[0] == "torques":
         _, armature, q, v, a, payload_kg = request
         try:
             used = model if armature is None else model.with_armature(armature)
             connection.send(("ok", used.inverse_dynamics(q, v, a, payload_kg)))
         except BaseException as exc:
             connection.send(("error", _portable(exc)))
+
+
+def _receive(connection):
+    """The parent's next request, or None when the parent is gone."""
+    try:
+        return connection.recv()
+    except (EOFError, OSError):
+        return None
 
 
 def _portable(exc: BaseException) -> BaseException:
