@@ -21,6 +21,18 @@ ROOT = TESTS.parent
 URDF_DIR = TESTS / "urdf"
 SEED_URDF = ROOT / "robots" / "yang3dof.urdf"
 PANDA_FINGERS = ("panda_finger_joint1", "panda_finger_joint2")
+#: a near-critical 6-DOF motion as the quick form writes it (UR10, 90 deg base turn in
+#: 0.75 s, ~1 kg at 100 nodes, infeasible at 50): the benchmark's "UR10 fast transfer" row
+UR10_FAST_TRANSFER = {
+    "name": "ur10 fast",
+    "robot": {"name": "ur10", "payload_frame": "tool0"},
+    "actuators": {"model": "box"},
+    "motion": {
+        "start_deg": [0, -90, 90, -90, -90, 0],
+        "goal_deg": [90, -60, 60, -90, -90, 0],
+        "duration_s": 0.75,
+    },
+}
 
 
 @dataclass(frozen=True)

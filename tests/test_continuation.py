@@ -11,7 +11,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, UR10_FAST_TRANSFER
 from test_properties import limit_use, loaded_model, rnea
 
 import loadcap
@@ -407,18 +407,7 @@ def test_a_creeping_coarse_restoration_hands_over_to_the_requested_grid():
     """UR10 fast transfer (0.75 s, quick form): infeasible on the 26-node grid; its
     restoration crept for 21 LPs at ~0.5 % each before it hands over. IPOPT on the same
     100-node problem: 0.98622 kg (benchmarks/results/vs_ipopt.md)."""
-    task = loadcap.task_from_dict(
-        {
-            "robot": {"name": "ur10", "payload_frame": "tool0"},
-            "actuators": {"model": "box"},
-            "motion": {
-                "start_deg": [0, -90, 90, -90, -90, 0],
-                "goal_deg": [90, -60, 60, -90, -90, 0],
-                "duration_s": 0.75,
-            },
-        }
-    )
-    result = loadcap.solve(task)
+    result = loadcap.solve(loadcap.task_from_dict(UR10_FAST_TRANSFER))
     coarse, requested = result.grids
     assert coarse["status"] == "infeasible" and coarse["subproblems"] <= 20
     assert result.status == "converged"

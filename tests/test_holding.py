@@ -105,8 +105,10 @@ def test_holding_rows_on_the_mass_column(seed_task):
     )
 
 
-def test_ur5_holding_a_pose_returns_the_static_payload(ur5_task):
-    """start == goal: held, the answer is what the arm holds there; free, it is more."""
+@pytest.fixture(scope="module")
+def ur5_pose(ur5_task):
+    """robots/ur5.toml's start held for 1 s (start == goal, 20 nodes) and the static payload
+    there (closed form)."""
     task = loadcap.make_task(
         ur5_task.robot,
         start=ur5_task.start,
@@ -117,7 +119,12 @@ def test_ur5_holding_a_pose_returns_the_static_payload(ur5_task):
         nodes=20,
     )
     dynamics = PinocchioDynamics(task.robot, task.payload)
-    static = static_payload(dynamics, task.actuators, task.start).payload_kg
+    return task, static_payload(dynamics, task.actuators, task.start).payload_kg
+
+
+def test_ur5_holding_a_pose_returns_the_static_payload(ur5_pose):
+    """start == goal: held, the answer is what the arm holds there; free, it is more."""
+    task, static = ur5_pose
     held = loadcap.solve(task)
     assert held.payload_kg == pytest.approx(static, rel=1e-6)
     assert held.payload_kg <= static * (1 + 1e-9)
@@ -127,20 +134,10 @@ def test_ur5_holding_a_pose_returns_the_static_payload(ur5_task):
     assert free.holding["exceeds_holding_at"] == ["start", "goal"]
 
 
-def test_start_carrying_the_holding_bound_needs_no_subproblem(ur5_task):
+def test_start_carrying_the_holding_bound_needs_no_subproblem(ur5_pose):
     """start == goal: the rest trajectory carries the static payload, which no trajectory
     can exceed with held ends; the solve stops there (0 subproblems) and still verifies."""
-    task = loadcap.make_task(
-        ur5_task.robot,
-        start=ur5_task.start,
-        goal=ur5_task.start,
-        duration=1.0,
-        actuators=ur5_task.actuators,
-        payload=ur5_task.payload,
-        nodes=20,
-    )
-    dynamics = PinocchioDynamics(task.robot, task.payload)
-    static = static_payload(dynamics, task.actuators, task.start).payload_kg
+    task, static = ur5_pose
     result = loadcap.solve(task)
     assert result.status == "converged"
     assert result.iterations == 0 and result.history == []

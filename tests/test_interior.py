@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import UR10_FAST_TRANSFER
 
 import loadcap
 from loadcap.dynamics.pinocchio_ import PinocchioDynamics
@@ -120,17 +121,7 @@ def test_seed_phase_rates(seed_phase):
 @pytest.mark.slow
 def test_ur10_fast_transfer_phase_converges_superlinearly():
     """A near-critical 6-DOF motion (UR10, 90 deg base turn in 0.75 s, ~1 kg)."""
-    data = {
-        "name": "ur10 fast",
-        "robot": {"name": "ur10", "payload_frame": "tool0"},
-        "actuators": {"model": "box"},
-        "motion": {
-            "start_deg": [0, -90, 90, -90, -90, 0],
-            "goal_deg": [90, -60, 60, -90, -90, 0],
-            "duration_s": 0.75,
-        },
-    }
-    task = loadcap.task_from_dict(data)  # 100 nodes (at 50 the motion is infeasible)
+    task = loadcap.task_from_dict(UR10_FAST_TRANSFER)  # 100 nodes (at 50 the motion is infeasible)
     result = loadcap.solve(task)
     assert result.status == "converged", result.message
     interior = [h for h in result.history if h["phase"] == "interior"]
