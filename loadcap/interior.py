@@ -82,8 +82,8 @@ TAU = 0.995
 PUSH = 1e-2
 #: a barrier problem is solved when its KKT error is within this factor of mu
 KKT_FACTOR = 10.0
-#: rows' infeasibility (limit use) that a barrier stage tolerates: a flat direction (a light
-#: wrist) drifts under the regularisation and leaves a curvature residual of this order
+#: rows' excess over their limits (limit use) that a barrier stage tolerates: a flat direction
+#: (a light wrist) drifts under the regularisation and leaves a curvature residual of this order
 PRIMAL_TOL = 1e-7
 #: the phase stops ("stalled") when STALL_STEPS steps raised the payload by less than
 #: STALL_GAIN of the payload scale (measured: a UR5 transfer whose last wrist is free drifts
@@ -338,17 +338,27 @@ class InteriorPoint:
         return it
 
     def _kkt_error(self, it: _Iterate, J) -> float:
-        """The barrier problem's KKT error at ``it`` (``J``: the rows' Jacobian there):
-        the largest of the scaled dual residual and complementarity (relative to the
-        payload scale) and the rows' infeasibility (limit use) above :data:`PRIMAL_TOL`."""
+        """The KKT error at ``it`` (``J``: the rows' Jacobian there) of the barrier problem
+        with the slacks eliminated (``s`` replaced by the rows' true slacks): the largest of
+        the scaled dual residual, the complementarity ``z * s_true - mu`` (both relative to
+        the payload scale) and the rows' excess over their (shifted) limits (limit use) above
+        :data:`PRIMAL_TOL`.
+
+        Measured on the true slacks, a row far from its limit whose slack variable lags its
+        true slack (``s != s_true`` by the curvature of the last step) does not hold a
+        barrier stage back: its multiplier is ~mu / s, so the gap costs ``z |s - s_true|``
+        of complementarity and nothing in payload.  Measured on ``s`` (as before), a UR5
+        transfer's last stage crept 30 Newton steps while only such rows, at 1e-1 of their
+        limits, kept its error at 2.3e-7 > 10 mu.
+        """
         dual = self.grad_f + self.A.T @ it.y + J.T @ it.z
-        infeasibility = float(np.max(np.abs(it.s - it.s_true)))
+        excess = float(np.max(-it.s_true, initial=0.0))
         return max(
             float(np.max(np.abs(dual) * np.sqrt(1.0 / self.inv_scale2))) / it.scale_m,
-            float(np.max(np.abs(it.z * it.s - it.mu))) / it.scale_m,
+            float(np.max(np.abs(it.z * np.maximum(it.s_true, 0.0) - it.mu))) / it.scale_m,
             # a row exceeded by PRIMAL_TOL of its limit costs that fraction of the payload
-            # in the closed form: below it, infeasibility does not hold a barrier stage back
-            infeasibility if infeasibility > PRIMAL_TOL else 0.0,
+            # in the closed form: below it, the excess does not hold a barrier stage back
+            excess if excess > PRIMAL_TOL else 0.0,
         )
 
     def _step(self, it: _Iterate, J, states, m: float) -> bool:

@@ -62,6 +62,8 @@ def column(table, header: str) -> list[str]:
     return [row[i] for row in rows]
 
 
+# the script end to end (~25-45 s on 2 cores): run with -m slow; its parts have fast tests
+@pytest.mark.slow
 def test_seed_paper_quick(tmp_path, capsys):
     module = load_script("seed_paper")
     out, tables = run("seed_paper", tmp_path, capsys)
@@ -135,6 +137,8 @@ def test_scaling_memory_probe_in_a_fresh_process():
     assert probe["rss_growth_mb"] >= 0 and probe["rss_base_mb"] > 0
 
 
+# the script end to end (~25-45 s on 2 cores): run with -m slow; its parts have fast tests
+@pytest.mark.slow
 def test_sweep_quick(tmp_path, capsys):
     """benchmarks/sweep.py --quick: serial, pool and Dask rows of the seed sweeps agree."""
     module = load_script("sweep")

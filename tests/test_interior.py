@@ -157,3 +157,42 @@ def test_phase_from_an_infeasible_start_takes_the_excess_back():
     assert after.feasible
     assert after.payload_kg > before.payload_kg  # better than lowering the payload alone
     assert after.payload_kg == pytest.approx(out.payload_kg, rel=1e-4)
+
+
+def test_kkt_error_counts_true_excess_not_a_far_rows_slack_gap():
+    """The stage test's KKT error is measured with the slacks eliminated: a slack variable
+    that lags its row's true slack on a row far from its limit (the curvature a step leaves)
+    changes it by only ``z * gap``, while a row exceeded by more than PRIMAL_TOL counts in
+    full (limit use)."""
+    from loadcap import interior
+
+    task = loadcap.load_task("robots/yang3dof.toml").with_settings(nodes=20)
+    traj = loadcap.solve(task, max_iterations=3, cross_check=False, simulate=False,
+                         interior_point=False, grid_continuation=False)
+    traj = loadcap.Trajectory(traj.t, traj.q, traj.v, traj.a, "trapezoid")
+    dynamics = PinocchioDynamics(task.robot, task.payload)
+    boundary = Boundary.of_task(task)
+    ilp = PayloadILP(dynamics, task.actuators, boundary, task.settings)
+    ilp.scales = ilp._scales(traj)
+    m = ilp.evaluate(traj).payload_kg
+    phase = InteriorPoint(dynamics, task.actuators, boundary, ilp.points_of(traj), ilp.holding,
+                          ilp.scales)
+    phase._setup(traj, m, exact_rhs=False)
+    it = phase._start(m, interior.MU0, None)
+    J = phase.jacobian(it.d)[0]
+    base = phase._kkt_error(it, J)
+    far = int(np.argmax(it.s_true))
+    assert it.s_true[far] > 0.1
+    gap = 1e-3
+    it.s = it.s.copy()
+    it.s[far] += gap  # the slack variable above its true slack
+    lagging = phase._kkt_error(it, J)
+    complementarity = it.z[far] * it.s_true[far] - it.mu
+    assert lagging == pytest.approx(base, rel=1e-12)  # nothing of the gap, at this row
+    assert abs(complementarity) / it.scale_m <= base + 1e-15
+    # a row exceeded by 1e-5 of its limit: the error is at least that excess
+    it.s_true = it.s_true.copy()
+    it.s_true[far] = -1e-5
+    assert phase._kkt_error(it, J) >= 1e-5 - 1e-15
+    it.s_true[far] = -0.5 * interior.PRIMAL_TOL  # within the tolerance: only complementarity
+    assert phase._kkt_error(it, J) == pytest.approx(max(base, it.mu / it.scale_m), rel=1e-9)

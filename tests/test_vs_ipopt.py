@@ -253,6 +253,8 @@ def test_rows_at_the_control_points():
 
 
 # ---------------------------------------------------------------------- the script
+# the script end to end (~25-45 s on 2 cores): run with -m slow; its parts have fast tests
+@pytest.mark.slow
 def test_quick_run(tmp_path, capsys):
     module = load_script("vs_ipopt")
     module.main(["--quick", "--out", str(tmp_path)])
