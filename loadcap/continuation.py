@@ -135,10 +135,17 @@ class GridSolver(Protocol):
         ...
 
     def __call__(
-        self, nodes: int, start: Trajectory, purpose: str, settings: SolverSettings
+        self,
+        nodes: int,
+        start: Trajectory,
+        purpose: str,
+        settings: SolverSettings,
+        warm: bool = False,
     ) -> GridRun:
         """The loop on a grid of ``nodes`` nodes from ``start``, with ``settings``; with
-        the check points :meth:`add_check_points` added on that grid."""
+        the check points :meth:`add_check_points` added on that grid.  ``warm``: ``start``
+        is the coarser grid's answer interpolated (or a blend at least :data:`WARM_WEIGHT`
+        of it), so its active set is known (:attr:`loadcap.ilp.PayloadILP.warm`)."""
         ...
 
     def excess_times(self, run: GridRun, tolerance_range: float) -> np.ndarray:
@@ -218,6 +225,9 @@ def transfer(trajectory: Trajectory, nodes: int) -> Trajectory:
 
 #: weights of the interpolated answer tried, in turn, in a blend with the grid's own start
 BLENDS = (0.99, 0.97, 0.9, 0.75, 0.5)
+#: a start that is at least this much the coarser grid's answer (the answer itself or a blend)
+#: is warm: its active set is known (:attr:`loadcap.ilp.PayloadILP.warm`)
+WARM_WEIGHT = 0.9
 
 
 def blend(first: Trajectory, second: Trajectory, weight: float) -> Trajectory:
@@ -236,8 +246,10 @@ def blend(first: Trajectory, second: Trajectory, weight: float) -> Trajectory:
 
 def warm_start(
     run: GridRun, nodes: int, solver: GridSolver, start_on: Callable[[int], Trajectory]
-) -> Trajectory | None:
-    """The start on a grid of ``nodes`` nodes from ``run``'s answer, or None.
+) -> tuple[Trajectory, float] | None:
+    """The start on a grid of ``nodes`` nodes from ``run``'s answer and the answer's weight
+    in it (1 for the answer interpolated, a blend's weight, 0 for the grid's own start), or
+    None.
 
     Candidates: the answer interpolated (:func:`transfer`), its blends (:func:`blend`) with
     the grid's own start ``start_on(nodes)`` at the weights :data:`BLENDS`, and that start
@@ -263,7 +275,7 @@ def warm_start(
     moved = transfer(best.trajectory, nodes)
     first = solver.merit(moved)
     if first[0]:
-        return moved
+        return moved, 1.0
     anchor = start_on(nodes)
     candidates = [(first, 0, moved)]
     if solver.merit(anchor)[0]:
@@ -273,7 +285,9 @@ def warm_start(
             if candidates[-1][0][0]:
                 break  # the largest weight that carries a payload
     candidates.append((solver.merit(anchor), len(BLENDS) + 1, anchor))
-    return max(candidates, key=lambda c: (c[0], -c[1]))[2]
+    _, rank, chosen = max(candidates, key=lambda c: (c[0], -c[1]))
+    weights = (1.0, *BLENDS, 0.0)
+    return chosen, weights[rank]
 
 
 def closer_start(
@@ -323,6 +337,7 @@ def solve_on_grids(
     """
     runs: list[GridRun] = []
     start = start_on(schedule[0])
+    warm = False
     for j, nodes in enumerate(schedule):
         purpose = "requested" if j == len(schedule) - 1 else "coarse"
         spent = run.spent()
@@ -334,7 +349,7 @@ def solve_on_grids(
                 f"on the coarse grid of {last.nodes} nodes, before the requested {schedule[-1]}"
             )
             break
-        current = run(nodes, start, purpose, grid_settings(settings, nodes, purpose))
+        current = run(nodes, start, purpose, grid_settings(settings, nodes, purpose), warm)
         runs.append(current)
         if current.status in STOPS or purpose == "requested":
             break
@@ -343,7 +358,9 @@ def solve_on_grids(
         try:  # between two grids a Ctrl-C leaves this grid's answer as the answer
             start = None
             if current.status != "infeasible":
-                start = warm_start(current, schedule[j + 1], run, start_on)
+                chosen = warm_start(current, schedule[j + 1], run, start_on)
+                start, weight = chosen if chosen is not None else (None, 0.0)
+                warm = weight >= WARM_WEIGHT
             if start is None and not run.spent():
                 # a coarse grid proves nothing about a finer one: the requested grid starts
                 # afresh, or from the coarse grid's least violating iterate when that
@@ -424,9 +441,9 @@ def refine_until_verified(
             verdict.message += refinement_stop_clause(runs, settings, spent)
             break
         point_rounds = 0
-        start = warm_start(runs[-1], finer, run, start_on)
-        if start is None:  # nothing transfers: the refined grid starts afresh
-            start = start_on(finer)
+        chosen = warm_start(runs[-1], finer, run, start_on)
+        # nothing transfers: the refined grid starts afresh
+        start = chosen[0] if chosen is not None else start_on(finer)
         runs.append(run(finer, start, "refined", grid_settings(settings, finer, "refined")))
         refinements += 1
         verdict = verify_run(runs[-1])

@@ -311,6 +311,16 @@ class PayloadILP:
         #: a coarse grid of a continuation (its answer only starts the next grid): its
         #: restoration gives up once it creeps (:meth:`_restoration_creeps`)
         self.coarse = False
+        #: the start is the coarser grid's answer interpolated (the continuation's next grid;
+        #: or a blend at least continuation.WARM_WEIGHT of it):
+        #: its active set is known, so the interior-point phase starts after the first LP of
+        #: the payload phase, accepted or not (its duals centre the phase).  Measured (session
+        #: 5): the seed task's 100-node grid spent 4 rejected LPs (1.65 s, the trust radius
+        #: shrinking from its initial 0.5) and the classic Panda transfer 6 accepted LPs
+        #: (5.8 s, 30.2 -> 31.5 kg) before the phase.  Not after check points were added
+        #: (a refinement): there the LPs finish in 2-3 steps, the phase (from mu0 again)
+        #: took 30-80 (classic xArm7: 17 -> 45 s in the phases)
+        self.warm = False
         self._points: CheckPoints | None = None
         #: rows of the ends where the payload is held at rest (none in the classic form)
         self.holding = (
@@ -685,6 +695,8 @@ class PayloadILP:
             return False
         if not loop.current.carried.feasible or step.lp.z is None:
             return False
+        if self.warm:
+            return True
         small = step.accepted and step.actual < s.interior_trigger * max(
             1.0, loop.current.payload_kg
         )

@@ -358,7 +358,7 @@ class _Grids:
             return True, float(carried.payload_kg)
         return False, self._judge.restoration_merit(trajectory)
 
-    def __call__(self, nodes, start, purpose, settings) -> GridRun:
+    def __call__(self, nodes, start, purpose, settings, warm=False) -> GridRun:
         s = self.settings
         settings = settings.replace(
             max_iterations=max(1, s.max_iterations - len(self.records)),
@@ -371,6 +371,7 @@ class _Grids:
         if purpose == "coarse":
             ilp.interior_mu_floor = COARSE_MU_FLOOR
             ilp.coarse = True
+        ilp.warm = bool(warm)
         try:
             outcome = ilp.run(start)
         except Exception as exc:

@@ -181,6 +181,19 @@ def test_the_grids_are_reported(seed_pair):
     assert again.grids == continued.grids
 
 
+
+def test_a_warm_grid_goes_to_the_interior_phase_after_its_first_lp(seed_pair):
+    """The requested grid starts from the coarse answer interpolated (its active set known):
+    one LP (its duals centre the phase), then the interior-point phase, which converges; the
+    payload is the direct solve's (the other test) and above the coarse grid's."""
+    continued, direct = seed_pair
+    fine = [h for h in continued.history if h["nodes"] == 100]
+    assert [h["phase"] for h in fine[:2]] == ["payload", "interior"], fine
+    assert fine[1]["accepted"] and "converged" in fine[1]["lp_status"]
+    # the direct solve starts cold: three accepted LPs at least before its phase
+    first = next(k for k, h in enumerate(direct.history) if h["phase"] == "interior")
+    assert sum(h["accepted"] for h in direct.history[:first]) >= 3
+
 def test_the_iteration_limit_is_shared_by_the_grids(seed_task):
     result = loadcap.solve(seed_task, max_iterations=4, second_order=False)
     assert result.status == "max_iterations", result.message
@@ -316,7 +329,8 @@ def test_warm_start_blends_towards_a_start_that_carries(limit, expected):
     last = np.linspace(0.0, duration, 100) > 2 * duration / 3
     a = (4.5 * third - 4.5 * last)[:, None]  # bang-coast-bang: peak ~1.5 rad/s
     anchor = project_to_goal(a, start, start, goal, start, duration, "trapezoid")
-    chosen = warm_start(_run_of(answer), 100, _SpeedLimited(limit), lambda nodes: anchor)
+    chosen, weight = warm_start(_run_of(answer), 100, _SpeedLimited(limit), lambda nodes: anchor)
+    assert weight == {"moved": 1.0, "anchor": 0.0}.get(expected, expected)
     moved = transfer(answer, 100)
     if expected == "moved":
         want = moved
