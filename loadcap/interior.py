@@ -7,13 +7,15 @@ trajectory, this phase finishes with Newton steps on the perturbed KKT condition
 
 .. math::
 
-    \min_{d, s}\; -d_m - \mu \sum_r \log s_r \quad\text{s.t.}\quad
+    \min_{d, s}\; -d_m + \frac{\rho}{2} \max(1, m) \|d / S\|^2 - \mu \sum_r \log s_r
+    \quad\text{s.t.}\quad
     c_r = g_r(x^0 + d) + s_r - 1 - \epsilon_r = 0, \qquad A d = b
 
 where ``g_r`` are all limit rows (actuator rows at the check points, with the nonlinear
 inverse dynamics; the linear rows: joint ranges, control points, holding rows, ``m >= 0``),
 ``A d = b`` the scheme and the boundary equations (linear: they hold exactly on every
-iterate), and ``epsilon`` a shift of :data:`SHIFT` that makes the LP's iterate (which sits
+iterate), ``rho`` (:data:`PROXIMAL`) a proximal weight on the step from the start in the trust
+scales ``S``, and ``epsilon`` a shift of :data:`SHIFT` that makes the LP's iterate (which sits
 *on* its active limits) strictly interior.  The slacks ``s`` are variables of their own
 (Nocedal & Wright, ch. 19; IPOPT): the first ones are centred on the LP's duals
 (``s = max(true slack, mu / z)``), so the start may exceed a row by ``mu / z`` and the steps
@@ -22,13 +24,15 @@ step solves
 
 .. math::
 
-    \begin{pmatrix} H_L + J^T \Sigma J + \delta D & A^T \\ A & -\varepsilon I \end{pmatrix}
+    \begin{pmatrix} H_L + (\rho + \delta) D + J^T \Sigma J & A^T \\ A & -\varepsilon I
+    \end{pmatrix}
     \begin{pmatrix} \Delta \\ y \end{pmatrix} =
-    \begin{pmatrix} e_m - J^T (\mu / s + \Sigma c) \\ b - A d \end{pmatrix},
+    \begin{pmatrix} e_m - \rho D d - J^T (\mu / s + \Sigma c) \\ b - A d \end{pmatrix},
     \qquad \Delta s = -c - J \Delta, \qquad \Delta z = \mu / s - z - \Sigma \Delta s
 
-with ``Sigma = diag(z / s)`` and ``H_L = sum_c lam_c nabla^2 tau_c`` the Hessian of the
-Lagrangian (:mod:`loadcap.dynamics.second_order`, the payload-state coupling included;
+with ``Sigma = diag(z / s)``, ``D = max(1, m) diag(1 / S^2)`` and
+``H_L = sum_c lam_c nabla^2 tau_c`` the Hessian of the Lagrangian
+(:mod:`loadcap.dynamics.second_order`, the payload-state coupling included;
 ``lam_{c,i} = sum_r z_{c,r,i} c_tau / rhs``).  ``delta`` grows until the step has positive
 curvature.  The step length comes from IPOPT's filter line search (Waechter & Biegler 2006:
 a trial is taken when it lowers the infeasibility ``||c||_1`` or the barrier objective
@@ -71,6 +75,16 @@ MU0 = 1e-3
 MU_FACTOR = 0.1
 #: smallest regularisation (relative to the payload and the trust scales)
 DELTA_FLOOR = 1e-10
+#: weight of the proximal term (relative to the payload and the trust scales) in the phase's
+#: objective.  Directions that no row near its limit restrains (a light wrist's accelerations)
+#: have almost no curvature; the regularisation alone (in the Newton matrix, not in the
+#: gradient) makes the step an inexact Newton step there, converging linearly (a UR5 transfer's
+#: last barrier stages crept for 20-40 steps each, with steps of 20-270 trust scales).  In the
+#: objective as well, the step is Newton's for a (slightly) different problem: measured UR5
+#: transfer 80 steps (out of steps) -> 69 (converged), Panda transfer 64 -> 53, at a payload
+#: cost of ``rho/2 |d/S|^2`` relative at most (measured 4e-6 and 2e-5 of the payload; 1e-9 cost
+#: 8e-5 and 1e-8 4e-4)
+PROXIMAL = 1e-10
 #: a step whose fraction to the boundary is below this grows the regularisation tenfold
 #: (from at least 1e-8, at most DELTA_MAX)
 SHORT_STEP = 0.1
@@ -351,7 +365,7 @@ class InteriorPoint:
         transfer's last stage crept 30 Newton steps while only such rows, at 1e-1 of their
         limits, kept its error at 2.3e-7 > 10 mu.
         """
-        dual = self.grad_f + self.A.T @ it.y + J.T @ it.z
+        dual = self._gradient(it, it.d) + self.A.T @ it.y + J.T @ it.z
         excess = float(np.max(-it.s_true, initial=0.0))
         return max(
             float(np.max(np.abs(dual) * np.sqrt(1.0 / self.inv_scale2))) / it.scale_m,
@@ -371,8 +385,10 @@ class InteriorPoint:
         H = lagrangian_hessian_columns(self.dynamics, self.layout, self.points, states, lam, m)
         sigma = it.z / it.s
         c = it.s - it.s_true
-        W = (H + J.T @ sp.diags(sigma) @ J).tocsc()
-        rhs_x = -self.grad_f - J.T @ (it.mu / it.s + sigma * c)
+        proximal = sp.diags(PROXIMAL * it.scale_m * self.inv_scale2)
+        W = (H + proximal + J.T @ sp.diags(sigma) @ J).tocsc()
+        gradient = self._gradient(it, it.d)
+        rhs_x = -gradient - J.T @ (it.mu / it.s + sigma * c)
         rhs_y = self.b - self.A @ it.d
         it.alpha = None
         solved = self._newton(W, rhs_x, rhs_y, it)
@@ -381,7 +397,7 @@ class InteriorPoint:
         dx, y_new, lu = solved
         ds = -c - J @ dx
         dz = it.mu / it.s - it.z - sigma * ds
-        slope = float(self.grad_f @ dx - it.mu * np.sum(ds / it.s))
+        slope = float(gradient @ dx - it.mu * np.sum(ds / it.s))
         if not self._line_search(it, dx, ds, slope, J, sigma, lu):
             it.alpha = 0.0
             return False
@@ -420,9 +436,14 @@ class InteriorPoint:
 
     def _measures(self, it: _Iterate, d, s, s_true) -> tuple[float, float]:
         """``(theta, phi)``: the rows' infeasibility ``||s - s_true||_1`` (limit use) and the
-        barrier objective ``-m - mu sum log s`` (kg)."""
+        barrier objective ``-m + rho/2 max(1, m) |d/S|^2 - mu sum log s`` (kg)."""
         theta = float(np.sum(np.abs(s - s_true)))
-        return theta, float(self.grad_f @ d - it.mu * np.sum(np.log(s)))
+        proximal = 0.5 * PROXIMAL * it.scale_m * float(np.sum(self.inv_scale2 * d * d))
+        return theta, float(self.grad_f @ d + proximal - it.mu * np.sum(np.log(s)))
+
+    def _gradient(self, it: _Iterate, d: np.ndarray) -> np.ndarray:
+        """Gradient of the phase's objective ``-m + rho/2 max(1, m) |d/S|^2`` at ``d``."""
+        return self.grad_f + PROXIMAL * it.scale_m * self.inv_scale2 * d
 
     def _trial(self, d, s):
         """The true slacks at ``d`` and ``s`` reset up to them (a slack below its row's

@@ -196,3 +196,38 @@ def test_kkt_error_counts_true_excess_not_a_far_rows_slack_gap():
     assert phase._kkt_error(it, J) >= 1e-5 - 1e-15
     it.s_true[far] = -0.5 * interior.PRIMAL_TOL  # within the tolerance: only complementarity
     assert phase._kkt_error(it, J) == pytest.approx(max(base, it.mu / it.scale_m), rel=1e-9)
+
+
+def test_the_phase_steps_on_the_objective_it_measures():
+    """The Newton step's right-hand side and the line search's slope use the gradient of the
+    objective the filter measures (the proximal term included): the barrier objective's
+    directional derivative by central differences equals ``gradient @ dx`` (1e-6 relative),
+    and so does its proximal part (1e-4 relative) far from the start."""
+    from loadcap import interior
+
+    task = loadcap.load_task("robots/yang3dof.toml").with_settings(nodes=20)
+    answer = loadcap.solve(task, max_iterations=3, cross_check=False, simulate=False,
+                           interior_point=False, grid_continuation=False)
+    traj = loadcap.Trajectory(answer.t, answer.q, answer.v, answer.a, "trapezoid")
+    dynamics = PinocchioDynamics(task.robot, task.payload)
+    boundary = Boundary.of_task(task)
+    ilp = PayloadILP(dynamics, task.actuators, boundary, task.settings)
+    ilp.scales = ilp._scales(traj)
+    m = ilp.evaluate(traj).payload_kg
+    phase = InteriorPoint(dynamics, task.actuators, boundary, ilp.points_of(traj), ilp.holding,
+                          ilp.scales)
+    phase._setup(traj, m, exact_rhs=False)
+    it = phase._start(m, interior.MU0, None)
+    rng = np.random.default_rng(3)
+    d = 1e3 * rng.standard_normal(it.d.size) / np.sqrt(phase.inv_scale2)
+    dx = rng.standard_normal(it.d.size) / np.sqrt(phase.inv_scale2)
+    s = np.full(it.s.size, 0.5)  # slacks held fixed: only the objective's terms in d move
+    h = 1e-4
+    up = phase._measures(it, d + h * dx, s, s)[1]
+    down = phase._measures(it, d - h * dx, s, s)[1]
+    slope = float(phase._gradient(it, d) @ dx)
+    assert (up - down) / (2 * h) == pytest.approx(slope, rel=1e-6)
+    # the proximal part alone (the payload's slope taken out), against the closed form
+    proximal = interior.PROXIMAL * it.scale_m * float(np.sum(phase.inv_scale2 * d * dx))
+    assert abs(proximal) > 1e-8
+    assert (up - down) / (2 * h) - float(phase.grad_f @ dx) == pytest.approx(proximal, rel=1e-4)
