@@ -744,6 +744,8 @@ class PayloadILP:
             duals=None if step is None else step.lp.z,
             infeasible_start=infeasible_start,
             mu_floor=self.interior_mu_floor,
+            payload_bound_kg=self.holding_bound_kg,
+            carries_bound=self._carries_holding_bound,
         )
         # the scheme and the boundary states exactly (the KKT solve holds them to 1e-12)
         candidate = self.evaluate(
@@ -849,6 +851,13 @@ class PayloadILP:
             and math.isfinite(self.holding_bound_kg)
             and c.payload_kg >= self.holding_bound_kg * (1.0 - HOLDING_BOUND_RTOL)
         )
+
+    def _carries_holding_bound(self, trajectory: Trajectory) -> bool:
+        """Whether ``trajectory`` (made exact in the scheme and the boundary states, as the
+        interior-point phase's answer is) carries the holding bound: :meth:`_at_holding_bound`
+        of its iterate."""
+        exact = self.trial(trajectory, np.zeros_like(trajectory.a))
+        return self._at_holding_bound(self.evaluate(exact))
 
     def _no_progress(self, loop: _Loop) -> bool:
         """The payload gained less than ``progress_tolerance`` (relative) over the last

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -106,6 +107,9 @@ STALL_STEPS = 10
 STALL_GAIN = 1e-6
 #: multipliers are kept within this factor of the primal-dual centre ``mu / s``
 KAPPA_SIGMA = 1e10
+#: the phase asks whether its trajectory carries the payload bound (``carries_bound``, a
+#: closed-form evaluation) once its own payload is within this fraction of the bound
+BOUND_GATE = 1e-3
 #: sufficient decrease of the barrier objective (Armijo)
 ARMIJO = 1e-4
 #: the filter's margins (IPOPT's gamma_theta = gamma_phi)
@@ -127,7 +131,8 @@ class InteriorOutcome:
     ending : str
         How the phase ended: ``"converged"`` (``mu`` at its floor and the KKT error within
         it), ``"stalled"`` (see :func:`_stalled`), ``"out of steps"``, ``"out of time"``,
-        ``"no acceptable step"``, ``"singular"`` or ``"start not interior"``.
+        ``"no acceptable step"``, ``"singular"``, ``"start not interior"`` or ``"at the
+        bound"`` (its trajectory carries the payload bound: see :meth:`InteriorPoint.run`).
     trace : list of dict
         Per step: ``mu``, ``payload_kg``, ``alpha``, ``delta``, ``kkt``, ``time_s``.
     """
@@ -253,6 +258,8 @@ class InteriorPoint:
         duals: np.ndarray | None = None,
         mu_start: float = MU0,
         infeasible_start: bool = False,
+        payload_bound_kg: float = math.inf,
+        carries_bound: Callable[[Trajectory], bool] | None = None,
     ) -> InteriorOutcome:
         """Newton steps from ``(trajectory, payload_kg)`` (feasible, e.g. an LP iterate).
 
@@ -273,6 +280,14 @@ class InteriorPoint:
             The start may exceed limits (a warm start on a grid with more check points): the
             rows are not shifted to make it interior, its slacks start at
             ``max(true slack, mu / z)`` and the filter takes the excess back.
+        payload_bound_kg : float, kg
+            A payload no trajectory carries (the held ends' holding bound; inf: none).
+        carries_bound : callable(Trajectory) -> bool, optional
+            Whether a trajectory carries ``payload_bound_kg`` with every limit held (the
+            loop's own judgement, closed form).  Asked once the phase's payload is within
+            :data:`BOUND_GATE` of the bound: the phase then ends ("at the bound"), an optimum
+            whatever its KKT error (measured: a UR3 transfer with held ends, from an
+            infeasible start, 74 -> 49 steps, the same 47.5748 kg).
         """
         clock = time.perf_counter()
         self._setup(trajectory, payload_kg, exact_rhs=infeasible_start)
@@ -287,6 +302,9 @@ class InteriorPoint:
                 ending = "out of time"
                 break
             J, _, states, m = self.jacobian(it.d)
+            if self._at_bound(it, m, payload_bound_kg, carries_bound):
+                ending = "at the bound"
+                break
             kkt = self._kkt_error(it, J)
             solved = kkt <= KKT_FACTOR * it.mu / it.scale_m
             if solved and it.mu <= floor:
@@ -318,6 +336,13 @@ class InteriorPoint:
                 it.delta = max(DELTA_FLOOR, it.delta / 3.0)
         traj, m = self.trajectory_of(it.d)
         return InteriorOutcome(traj, m, len(trace), ending, trace)
+
+    def _at_bound(self, it: _Iterate, m: float, bound_kg: float, carries) -> bool:
+        """The iterate's trajectory carries ``bound_kg`` (asked of ``carries`` once the
+        phase's payload ``m`` is within :data:`BOUND_GATE` of it)."""
+        if carries is None or not math.isfinite(bound_kg) or m < bound_kg * (1.0 - BOUND_GATE):
+            return False
+        return bool(carries(self.trajectory_of(it.d)[0]))
 
     def _start(
         self, payload_kg: float, mu: float, duals, infeasible: bool = False

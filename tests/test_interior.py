@@ -231,3 +231,46 @@ def test_the_phase_steps_on_the_objective_it_measures():
     proximal = interior.PROXIMAL * it.scale_m * float(np.sum(phase.inv_scale2 * d * dx))
     assert abs(proximal) > 1e-8
     assert (up - down) / (2 * h) - float(phase.grad_f @ dx) == pytest.approx(proximal, rel=1e-4)
+
+
+def test_the_phase_ends_once_its_trajectory_carries_the_payload_bound():
+    """With a payload bound the phase asks ``carries_bound`` only within BOUND_GATE of the
+    bound, and ends ("at the bound") the first time it answers yes; a bound it never carries
+    leaves the phase as it was (same steps, same answer)."""
+    from loadcap import interior
+
+    task = loadcap.load_task("robots/yang3dof.toml").with_settings(nodes=40)
+    lp_only = dict(interior_point=False, grid_continuation=False, simulate=False)
+    start = loadcap.solve(task, max_iterations=8, cross_check=False, **lp_only)
+    traj = loadcap.Trajectory(start.t, start.q, start.v, start.a, "trapezoid")
+    dynamics = PinocchioDynamics(task.robot, task.payload)
+    boundary = Boundary.of_task(task)
+    ilp = PayloadILP(dynamics, task.actuators, boundary, task.settings)
+    ilp.scales = ilp._scales(traj)
+    m0 = ilp.evaluate(traj).payload_kg
+
+    def phase():
+        return InteriorPoint(dynamics, task.actuators, boundary, ilp.points_of(traj),
+                             ilp.holding, ilp.scales)
+
+    free = phase().run(traj, m0, max_steps=120)
+    assert free.ending == "converged"
+    final = free.payload_kg
+    asked = []
+
+    def never(trajectory):
+        asked.append(trajectory)
+        return False
+
+    bound = final * (1 + 0.5 * interior.BOUND_GATE)  # the phase's payload comes within the gate
+    unbounded = phase().run(traj, m0, max_steps=120, payload_bound_kg=bound, carries_bound=never)
+    assert unbounded.ending == "converged" and unbounded.iterations == free.iterations
+    assert unbounded.payload_kg == pytest.approx(final, rel=1e-12)
+    payloads = [t["payload_kg"] for t in free.trace] + [final]
+    gated = sum(p >= bound * (1 - interior.BOUND_GATE) for p in payloads)
+    assert 0 < len(asked) == gated  # asked only within the gate
+    at_bound = phase().run(traj, m0, max_steps=120, payload_bound_kg=bound,
+                           carries_bound=lambda trajectory: True)
+    assert at_bound.ending == "at the bound"
+    assert at_bound.iterations < free.iterations
+    assert at_bound.payload_kg >= bound * (1 - interior.BOUND_GATE)
