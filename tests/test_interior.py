@@ -20,20 +20,30 @@ from loadcap.lp import solve_lp
 from loadcap.transcription import Boundary, Layout, TrustRegion, build_lp
 
 
-def _phase(path: str, nodes: int, lps: int, **settings):
+def _lp_start(path: str, nodes: int, lps: int, **settings):
+    """``(task, ilp, trajectory, iterate)``: the task after ``lps`` LPs (no interior-point
+    phase, no continuation) and a loop set up about that trajectory (its trust scales)."""
     task = loadcap.load_task(path).with_settings(nodes=nodes, **settings)
     lp_only = dict(interior_point=False, grid_continuation=False, simulate=False)
     start = loadcap.solve(task, max_iterations=lps, cross_check=False, **lp_only)
     traj = loadcap.Trajectory(start.t, start.q, start.v, start.a, task.settings.scheme)
     dynamics = PinocchioDynamics(task.robot, task.payload)
-    boundary = Boundary.of_task(task)
-    ilp = PayloadILP(dynamics, task.actuators, boundary, task.settings)
+    ilp = PayloadILP(dynamics, task.actuators, Boundary.of_task(task), task.settings)
     ilp.scales = ilp._scales(traj)
     ilp.penalty = 1e3 * ilp.scales[3]
-    current = ilp.evaluate(traj)
-    points = ilp.points_of(traj)
-    phase = InteriorPoint(dynamics, task.actuators, boundary, points, ilp.holding, ilp.scales)
-    out = phase.run(traj, current.payload_kg, max_steps=120)
+    return task, ilp, traj, ilp.evaluate(traj)
+
+
+def _new_phase(task, ilp, traj) -> InteriorPoint:
+    """The interior-point phase on ``traj``'s check points, with the loop's scales."""
+    return InteriorPoint(
+        ilp.dynamics, task.actuators, ilp.boundary, ilp.points_of(traj), ilp.holding, ilp.scales
+    )
+
+
+def _phase(path: str, nodes: int, lps: int, **settings):
+    task, ilp, traj, current = _lp_start(path, nodes, lps, **settings)
+    out = _new_phase(task, ilp, traj).run(traj, current.payload_kg, max_steps=120)
     return task, ilp, current, out
 
 
@@ -166,17 +176,9 @@ def test_kkt_error_counts_true_excess_not_a_far_rows_slack_gap():
     full (limit use)."""
     from loadcap import interior
 
-    task = loadcap.load_task("robots/yang3dof.toml").with_settings(nodes=20)
-    traj = loadcap.solve(task, max_iterations=3, cross_check=False, simulate=False,
-                         interior_point=False, grid_continuation=False)
-    traj = loadcap.Trajectory(traj.t, traj.q, traj.v, traj.a, "trapezoid")
-    dynamics = PinocchioDynamics(task.robot, task.payload)
-    boundary = Boundary.of_task(task)
-    ilp = PayloadILP(dynamics, task.actuators, boundary, task.settings)
-    ilp.scales = ilp._scales(traj)
-    m = ilp.evaluate(traj).payload_kg
-    phase = InteriorPoint(dynamics, task.actuators, boundary, ilp.points_of(traj), ilp.holding,
-                          ilp.scales)
+    task, ilp, traj, current = _lp_start("robots/yang3dof.toml", 20, 3)
+    m = current.payload_kg
+    phase = _new_phase(task, ilp, traj)
     phase._setup(traj, m, exact_rhs=False)
     it = phase._start(m, interior.MU0, None)
     J = phase.jacobian(it.d)[0]
@@ -205,17 +207,9 @@ def test_the_phase_steps_on_the_objective_it_measures():
     and so does its proximal part (1e-4 relative) far from the start."""
     from loadcap import interior
 
-    task = loadcap.load_task("robots/yang3dof.toml").with_settings(nodes=20)
-    answer = loadcap.solve(task, max_iterations=3, cross_check=False, simulate=False,
-                           interior_point=False, grid_continuation=False)
-    traj = loadcap.Trajectory(answer.t, answer.q, answer.v, answer.a, "trapezoid")
-    dynamics = PinocchioDynamics(task.robot, task.payload)
-    boundary = Boundary.of_task(task)
-    ilp = PayloadILP(dynamics, task.actuators, boundary, task.settings)
-    ilp.scales = ilp._scales(traj)
-    m = ilp.evaluate(traj).payload_kg
-    phase = InteriorPoint(dynamics, task.actuators, boundary, ilp.points_of(traj), ilp.holding,
-                          ilp.scales)
+    task, ilp, traj, current = _lp_start("robots/yang3dof.toml", 20, 3)
+    m = current.payload_kg
+    phase = _new_phase(task, ilp, traj)
     phase._setup(traj, m, exact_rhs=False)
     it = phase._start(m, interior.MU0, None)
     rng = np.random.default_rng(3)
@@ -239,19 +233,11 @@ def test_the_phase_ends_once_its_trajectory_carries_the_payload_bound():
     leaves the phase as it was (same steps, same answer)."""
     from loadcap import interior
 
-    task = loadcap.load_task("robots/yang3dof.toml").with_settings(nodes=40)
-    lp_only = dict(interior_point=False, grid_continuation=False, simulate=False)
-    start = loadcap.solve(task, max_iterations=8, cross_check=False, **lp_only)
-    traj = loadcap.Trajectory(start.t, start.q, start.v, start.a, "trapezoid")
-    dynamics = PinocchioDynamics(task.robot, task.payload)
-    boundary = Boundary.of_task(task)
-    ilp = PayloadILP(dynamics, task.actuators, boundary, task.settings)
-    ilp.scales = ilp._scales(traj)
-    m0 = ilp.evaluate(traj).payload_kg
+    task, ilp, traj, current = _lp_start("robots/yang3dof.toml", 40, 8)
+    m0 = current.payload_kg
 
     def phase():
-        return InteriorPoint(dynamics, task.actuators, boundary, ilp.points_of(traj),
-                             ilp.holding, ilp.scales)
+        return _new_phase(task, ilp, traj)
 
     free = phase().run(traj, m0, max_steps=120)
     assert free.ending == "converged"
