@@ -410,8 +410,7 @@ class InteriorPoint:
         H = lagrangian_hessian_columns(self.dynamics, self.layout, self.points, states, lam, m)
         sigma = it.z / it.s
         c = it.s - it.s_true
-        proximal = sp.diags(PROXIMAL * it.scale_m * self.inv_scale2)
-        W = (H + proximal + J.T @ sp.diags(sigma) @ J).tocsc()
+        W = (H + sp.diags(self._proximal_weights(it)) + J.T @ sp.diags(sigma) @ J).tocsc()
         gradient = self._gradient(it, it.d)
         rhs_x = -gradient - J.T @ (it.mu / it.s + sigma * c)
         rhs_y = self.b - self.A @ it.d
@@ -463,12 +462,16 @@ class InteriorPoint:
         """``(theta, phi)``: the rows' infeasibility ``||s - s_true||_1`` (limit use) and the
         barrier objective ``-m + rho/2 max(1, m) |d/S|^2 - mu sum log s`` (kg)."""
         theta = float(np.sum(np.abs(s - s_true)))
-        proximal = 0.5 * PROXIMAL * it.scale_m * float(np.sum(self.inv_scale2 * d * d))
+        proximal = 0.5 * float(np.sum(self._proximal_weights(it) * d * d))
         return theta, float(self.grad_f @ d + proximal - it.mu * np.sum(np.log(s)))
+
+    def _proximal_weights(self, it: _Iterate) -> np.ndarray:
+        """``rho max(1, m) / S^2`` per column: the proximal term's Hessian diagonal."""
+        return PROXIMAL * it.scale_m * self.inv_scale2
 
     def _gradient(self, it: _Iterate, d: np.ndarray) -> np.ndarray:
         """Gradient of the phase's objective ``-m + rho/2 max(1, m) |d/S|^2`` at ``d``."""
-        return self.grad_f + PROXIMAL * it.scale_m * self.inv_scale2 * d
+        return self.grad_f + self._proximal_weights(it) * d
 
     def _trial(self, d, s):
         """The true slacks at ``d`` and ``s`` reset up to them (a slack below its row's
