@@ -33,7 +33,8 @@ step solves
 with ``Sigma = diag(z / s)``, ``D = max(1, m) diag(1 / S^2)`` and
 ``H_L = sum_c lam_c nabla^2 tau_c`` the Hessian of the Lagrangian
 (:mod:`loadcap.dynamics.second_order`, the payload-state coupling included;
-``lam_{c,i} = sum_r z_{c,r,i} c_tau / rhs``).  ``delta`` grows until the step has positive
+``lam_{c,i} = sum_r z_{c,r,i} c_tau / rhs``), the matrix assembled on one pattern for the
+whole phase (:mod:`loadcap.newton_matrix`).  ``delta`` grows until the step has positive
 curvature.  The step length comes from IPOPT's filter line search (Waechter & Biegler 2006:
 a trial is taken when it lowers the infeasibility ``||c||_1`` or the barrier objective
 enough and no earlier pair dominates it; Armijo on the objective once nearly feasible),
@@ -54,8 +55,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from .eqp import BIG, build_eqp, lagrangian_hessian_columns, torque_multipliers
-from .kkt import KKTFactor, time_order
+from .dynamics.second_order import lagrangian_hessian, payload_gradient
+from .eqp import BIG, build_eqp, torque_multipliers
+from .kkt import time_order
+from .newton_matrix import NewtonPattern, actuator_blocks, lagrangian_blocks
 from .trajectory import CheckPoints, Trajectory
 from .transcription import actuator_rows
 
@@ -198,8 +201,11 @@ class InteriorPoint:
         )
         self.A = system.A.tocsr()
         self.b = system.b.copy()
-        plain = N == 1 + 3 * layout.nodes * layout.n  # m, q, v, a: the banded order applies
-        self.kkt_order = time_order(layout.nodes, layout.n, self.A) if plain else None
+        if N != 1 + 3 * layout.nodes * layout.n:
+            raise ValueError("the interior-point phase takes the columns (m, q, v, a) only")
+        self.newton = NewtonPattern(
+            layout, points, self.G_lin, self.A, time_order(layout.nodes, layout.n, self.A)
+        )
         self.grad_f = np.zeros(N)
         self.grad_f[0] = -1.0
         q_scale, v_scale, a_scale, m_scale = self.scales
@@ -301,7 +307,7 @@ class InteriorPoint:
             if time.perf_counter() - clock > time_limit_s:
                 ending = "out of time"
                 break
-            J, _, states, m = self.jacobian(it.d)
+            J, lin, states, m = self.jacobian(it.d)
             if self._at_bound(it, m, payload_bound_kg, carries_bound):
                 ending = "at the bound"
                 break
@@ -314,7 +320,7 @@ class InteriorPoint:
             if solved:
                 it.mu = max(floor, MU_FACTOR * it.mu)
                 it.filter = []  # a new barrier problem: IPOPT resets the filter
-            if not self._step(it, J, states, m):
+            if not self._step(it, J, lin, states, m):
                 ending = "singular" if it.alpha is None else "no acceptable step"
                 break
             record.update(
@@ -400,22 +406,22 @@ class InteriorPoint:
             excess if excess > PRIMAL_TOL else 0.0,
         )
 
-    def _step(self, it: _Iterate, J, states, m: float) -> bool:
+    def _step(self, it: _Iterate, J, lin, states, m: float) -> bool:
         """One Newton step on the barrier problem from ``it`` (updated in place; ``J``,
-        ``states``, ``m``: the rows' Jacobian, the check-point states and the payload
-        there); False when no step was taken."""
-        lam = torque_multipliers(
-            it.z[: self.n_act], np.arange(self.n_act), self.n_act, self.ct, self.points.count
-        )
-        H = lagrangian_hessian_columns(self.dynamics, self.layout, self.points, states, lam, m)
+        ``lin``, ``states``, ``m``: the rows' Jacobian, the linearisation, the check-point
+        states and the payload there); False when no step was taken."""
         sigma = it.z / it.s
         c = it.s - it.s_true
-        W = (H + sp.diags(self._proximal_weights(it)) + J.T @ sp.diags(sigma) @ J).tocsc()
+        values = self.newton.values(
+            self._blocks(it, lin, states, m, sigma),
+            sigma[self.n_act :],
+            self._proximal_weights(it),
+        )
         gradient = self._gradient(it, it.d)
         rhs_x = -gradient - J.T @ (it.mu / it.s + sigma * c)
         rhs_y = self.b - self.A @ it.d
         it.alpha = None
-        solved = self._newton(W, rhs_x, rhs_y, it)
+        solved = self._newton(values, rhs_x, rhs_y, it)
         if solved is None:
             return False
         dx, y_new, lu = solved
@@ -433,18 +439,29 @@ class InteriorPoint:
         it.y = y_new
         return True
 
-    def _newton(self, W, rhs_x, rhs_y, it: _Iterate):
-        """Solve the reduced KKT system; grow ``delta`` until the step has positive
-        curvature.  Returns ``(dx, y, factorisation)`` or None."""
-        N = W.shape[0]
-        n_eq = self.A.shape[0]
+    def _blocks(self, it: _Iterate, lin, states, m: float, sigma: np.ndarray) -> np.ndarray:
+        """Per check point blocks ``(C, L, L)`` of ``H_L + J_act^T Sigma J_act`` in the
+        extended state (:mod:`loadcap.newton_matrix`)."""
+        C = self.points.count
+        lam = torque_multipliers(it.z[: self.n_act], np.arange(self.n_act), self.n_act, self.ct, C)
+        q, v, a = states
+        H = lagrangian_hessian(self.dynamics, q, v, a, lam, m)
+        Hm = payload_gradient(self.dynamics, q, v, a, lam)
+        sigma_act = sigma[: self.n_act].reshape(C, *self.ct.shape)
+        return lagrangian_blocks(H, Hm) + actuator_blocks(lin, sigma_act, self.ct, self.cv)
+
+    def _newton(self, values: np.ndarray, rhs_x, rhs_y, it: _Iterate):
+        """Solve the reduced KKT system (entries ``values`` on the phase's pattern, without
+        the regularisation); grow ``delta`` until the step has positive curvature.  Returns
+        ``(dx, y, factorisation)`` or None."""
+        N = rhs_x.size
+        rhs = np.concatenate([rhs_x, rhs_y])
         delta = it.delta
         for _ in range(12):
-            W_reg = W + sp.diags(delta * it.scale_m * self.inv_scale2)
-            K = sp.bmat([[W_reg, self.A.T], [self.A, -1e-12 * sp.identity(n_eq)]], format="csc")
+            regularised = self.newton.with_diagonal(values, delta * it.scale_m * self.inv_scale2)
             try:
-                lu = KKTFactor(K, self.kkt_order)
-                sol = lu.solve(np.concatenate([rhs_x, rhs_y]))
+                lu = self.newton.factor(regularised)
+                sol = lu.solve(rhs)
             except RuntimeError:
                 delta = max(10.0 * delta, 1e-6)
                 continue
@@ -452,7 +469,9 @@ class InteriorPoint:
                 delta = max(10.0 * delta, 1e-6)
                 continue
             dx = sol[:N]
-            if float(dx @ (W_reg @ dx)) > 0 or np.max(np.abs(dx)) == 0.0:
+            step = np.concatenate([dx, np.zeros(rhs_y.size)])
+            curvature = float(dx @ (self.newton.matrix(regularised) @ step)[:N])
+            if curvature > 0 or np.max(np.abs(dx)) == 0.0:
                 it.delta = delta
                 return dx, sol[N:], lu
             delta = max(10.0 * delta, 1e-6)

@@ -66,6 +66,53 @@ def time_order(nodes: int, n: int, equations: sp.spmatrix) -> np.ndarray:
     return np.argsort(key, kind="stable")
 
 
+class BandMap:
+    """Where the entries of one sparsity pattern go in LAPACK's band storage.
+
+    Built once for a pattern (rows, columns) and an order; :meth:`KKTFactor.from_band`
+    then factors any values on that pattern with one scatter (the interior-point phase's
+    matrix keeps its pattern for a whole phase: measured on a UR5 matrix at 100 nodes, 3,013
+    rows, the conversion to the band took 30 ms a step, the factorisation 11 ms).
+
+    Attributes
+    ----------
+    size : int
+        Order of the matrix, M.
+    width : int
+        Half-width of the band (the border excluded).
+    perm : (M,) int array
+        The order (:func:`time_order`).
+    core : (nnz,) bool array
+        The entries inside the band (not in the border row or column).
+    flat : (core.sum(),) int array
+        Their places in the band storage ``(3 width + 1, M - 1)``, Fortran order, raveled.
+    c_rows, r_cols : int arrays
+        Band indices of the border column's and row's entries (``in_c``, ``in_r`` masks).
+    in_c, in_r, corner : (nnz,) bool arrays
+        The border column's, the border row's and the corner's entries.
+    """
+
+    def __init__(self, rows: np.ndarray, cols: np.ndarray, size: int, perm: np.ndarray):
+        where = np.empty(size, dtype=np.int64)
+        where[perm] = np.arange(size)
+        rows, cols = where[np.asarray(rows)], where[np.asarray(cols)]
+        last = size - 1
+        self.size, self.perm = size, perm
+        self.core = (rows < last) & (cols < last)
+        self.width = int(np.max(np.abs(rows[self.core] - cols[self.core]), initial=0))
+        height = 3 * self.width + 1
+        self.flat = (2 * self.width + rows[self.core] - cols[self.core]) + height * cols[self.core]
+        self.in_c = (cols == last) & (rows < last)
+        self.in_r = (rows == last) & (cols < last)
+        self.corner = (rows == last) & (cols == last)
+        self.c_rows, self.r_cols = rows[self.in_c], cols[self.in_r]
+
+    @property
+    def banded(self) -> bool:
+        """Whether the band is narrow enough to be worth it (:data:`MAX_BAND_FRACTION`)."""
+        return self.width <= MAX_BAND_FRACTION * self.size
+
+
 class KKTFactor:
     """Factorisation of a square KKT matrix in a given order (see the module docstring).
 
@@ -84,38 +131,41 @@ class KKTFactor:
 
     def __init__(self, matrix: sp.spmatrix, perm: np.ndarray | None):
         self.perm = perm
-        if perm is None:
-            self.banded = False
-            self._lu = spla.splu(sp.csc_matrix(matrix), permc_spec="COLAMD")
-            return
-        coo = sp.coo_matrix(matrix)
-        coo.sum_duplicates()  # one entry per (row, column): plain assignment below
-        size = coo.shape[0]
-        where = np.empty(size, dtype=np.int64)
-        where[perm] = np.arange(size)
-        rows, cols, data = where[coo.row], where[coo.col], coo.data
-        last = size - 1
-        in_core = (rows < last) & (cols < last)
-        width = int(np.max(np.abs(rows[in_core] - cols[in_core]), initial=0))
-        self.banded = width <= MAX_BAND_FRACTION * size
-        if not self.banded:
-            self._lu = spla.splu(sp.csc_matrix(matrix), permc_spec="COLAMD")
-            return
-        self.width = width
+        if perm is not None:
+            coo = sp.coo_matrix(matrix)
+            coo.sum_duplicates()  # one entry per (row, column): plain assignment below
+            band = BandMap(coo.row, coo.col, coo.shape[0], perm)
+            if band.banded:
+                self._factor_band(band, coo.data)
+                return
+        self.banded = False
+        self._lu = spla.splu(sp.csc_matrix(matrix), permc_spec="COLAMD")
+
+    @classmethod
+    def from_band(cls, band: BandMap, data: np.ndarray) -> KKTFactor:
+        """The factorisation of the matrix with ``data`` on ``band``'s pattern (one entry
+        per (row, column), in the order ``band`` was built with); ``band.banded`` must hold."""
+        factor = cls.__new__(cls)
+        factor.perm = band.perm
+        factor._factor_band(band, np.asarray(data, dtype=float))
+        return factor
+
+    def _factor_band(self, band: BandMap, data: np.ndarray) -> None:
+        self.banded = True
+        self.width = width = band.width
+        last = band.size - 1
         # LAPACK's band storage with room for the pivoting's fill: (2 kl + ku + 1, M - 1)
         ab = np.zeros((3 * width + 1, last), order="F")
-        ab[2 * width + rows[in_core] - cols[in_core], cols[in_core]] = data[in_core]
-        lu, piv, info = lapack.dgbtrf(ab, width, width)
+        ab.reshape(-1, order="F")[band.flat] = data[band.core]
+        lu, piv, info = lapack.dgbtrf(ab, width, width, overwrite_ab=True)
         if info != 0:
             raise RuntimeError(f"singular KKT matrix (gbtrf info {info})")
         self._band = (lu, piv)
         self.c = np.zeros(last)
         self.r = np.zeros(last)
-        in_c = (cols == last) & (rows < last)
-        in_r = (rows == last) & (cols < last)
-        self.c[rows[in_c]] = data[in_c]
-        self.r[cols[in_r]] = data[in_r]
-        self.beta = float(np.sum(data[(rows == last) & (cols == last)]))
+        self.c[band.c_rows] = data[band.in_c]
+        self.r[band.r_cols] = data[band.in_r]
+        self.beta = float(np.sum(data[band.corner]))
         self.inv_c = self._band_solve(self.c)
         schur = self.beta - float(self.r @ self.inv_c)
         if schur == 0.0 or not np.isfinite(schur):

@@ -98,19 +98,13 @@ def test_interior_phase_matrix_on_the_seed_task():
     seen = {}
     original = interior.InteriorPoint._newton
 
-    def spy(self, W, rhs_x, rhs_y, it):
+    def spy(self, values, rhs_x, rhs_y, it):
         if not seen:
-            n_eq = self.A.shape[0]
-            seen["K"] = sp.bmat(
-                [
-                    [W + sp.identity(W.shape[0]) * 1e-9, self.A.T],
-                    [self.A, -1e-12 * sp.identity(n_eq)],
-                ],
-                format="csc",
-            )
-            seen["order"] = self.kkt_order
+            regularised = self.newton.with_diagonal(values, np.full(rhs_x.size, 1e-9))
+            seen["K"] = self.newton.matrix(regularised).tocsc()
+            seen["order"] = self.newton.band.perm
             seen["rhs"] = np.concatenate([rhs_x, rhs_y])
-        return original(self, W, rhs_x, rhs_y, it)
+        return original(self, values, rhs_x, rhs_y, it)
 
     interior.InteriorPoint._newton = spy
     try:
