@@ -223,3 +223,21 @@ nodes = 21
     err = capsys.readouterr().err
     assert status == 2
     assert err.count("\n") == 1 and "speed limits alone" in err and "'turn'" in err
+
+
+def test_a_solve_starts_warm_only_from_a_nearby_scale(seed_task, seed_solved):
+    """The nearest solved scale's motion is the start within WARM_SCALE_RATIO of it, the
+    quintic (None) beyond: from scale 1 to 0.5 the warm start was the worse one (measured
+    42.61 against 43.08 kg cold, see the constant)."""
+    from loadcap.sizing import uniform
+
+    search = uniform._Search(seed_task, 40.0, True, None)
+    search.evaluations.append(
+        uniform.Evaluation(1.0, seed_solved.payload_kg, "converged", True, 1.0, False)
+    )
+    search.results.append(seed_solved)
+    near = search._nearest(1.0 / (0.99 * uniform.WARM_SCALE_RATIO))
+    assert near is not None
+    np.testing.assert_array_equal(near.q, seed_solved.q)
+    assert search._nearest(1.0 / (1.01 * uniform.WARM_SCALE_RATIO)) is None
+    assert search._nearest(0.5) is None

@@ -58,6 +58,12 @@ from .scaling import (
 #: a solve carries the payload when its answer is at least ``P (1 - CARRY_RTOL)`` (the
 #: holding rows cap an answer at the static payload to round-off)
 CARRY_RTOL = 1e-6
+#: a solve starts from the motion of a solved scale only within this ratio of it.  From a
+#: far one (the rated motors' motion for half the torque) the start is infeasible and the
+#: restoration's path lands where it happens to: measured on the seed arm at 25 nodes, scale
+#: 1 -> 0.5 warm 42.61 or 43.08 kg (two runs whose start differed by 1e-12 kg), 5-8 s, 35-83
+#: LPs; cold (from the quintic, with grid continuation) 43.07 kg in ~1 s
+WARM_SCALE_RATIO = 1.1
 #: the first guess beyond a scale that misses the payload overshoots the proportional one
 OVERSHOOT = 1.05
 #: a regula-falsi point keeps this fraction of the bracket's width from either end
@@ -248,7 +254,8 @@ class _Search:
         return ev
 
     def _nearest(self, scale: float):
-        """The motion of the solved scale nearest to ``scale`` that carried a payload."""
+        """The motion of the solved scale nearest to ``scale`` that carried a payload, when
+        it is within :data:`WARM_SCALE_RATIO` of ``scale``."""
         from ..trajectory import Trajectory
 
         done = [
@@ -258,7 +265,9 @@ class _Search:
         ]
         if not done:
             return None
-        r = min(done, key=lambda d: d[0])[1]
+        distance, r = min(done, key=lambda d: d[0])
+        if distance > math.log(WARM_SCALE_RATIO):
+            return None  # a far scale's motion is a worse start than the quintic
         return Trajectory(r.t, r.q, r.v, r.a, self.task.settings.scheme)
 
     def upper(self) -> int | None:
@@ -329,7 +338,8 @@ def size_uniform(
     first_scale : float, optional
         The first scale solved (default 1, the rated motors; never below the holding bound).
     warm_start : bool
-        Start each solve from the motion of the nearest scale solved before.
+        Start each solve from the motion of the nearest scale solved before, when it is
+        within :data:`WARM_SCALE_RATIO` of the scale (else from the quintic).
     progress : callable(str), optional
         Called with one line per solve.
 
