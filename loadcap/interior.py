@@ -58,9 +58,14 @@ import scipy.sparse as sp
 from .dynamics.second_order import lagrangian_hessian, payload_gradient
 from .eqp import BIG, build_eqp, torque_multipliers
 from .kkt import time_order
-from .newton_matrix import NewtonPattern, actuator_blocks, lagrangian_blocks
+from .newton_matrix import (
+    NewtonPattern,
+    RowJacobian,
+    actuator_blocks,
+    extended_stencil,
+    lagrangian_blocks,
+)
 from .trajectory import CheckPoints, Trajectory
-from .transcription import actuator_rows
 
 #: shift of every actuator limit (limit use) that makes the LP's iterate strictly interior;
 #: below the loop's violation tolerance (1e-6), so that the last trajectory carries its
@@ -203,8 +208,10 @@ class InteriorPoint:
         self.b = system.b.copy()
         if N != 1 + 3 * layout.nodes * layout.n:
             raise ValueError("the interior-point phase takes the columns (m, q, v, a) only")
+        self.stencil = extended_stencil(layout, points)
         self.newton = NewtonPattern(
-            layout, points, self.G_lin, self.A, time_order(layout.nodes, layout.n, self.A)
+            layout, points, self.G_lin, self.A, time_order(layout.nodes, layout.n, self.A),
+            stencil=self.stencil,
         )
         self.grad_f = np.zeros(N)
         self.grad_f[0] = -1.0
@@ -245,13 +252,13 @@ class InteriorPoint:
         return np.concatenate([s_act, s_lin]) + self.shift
 
     def jacobian(self, d: np.ndarray):
-        """``(J, lin, states)``: rows' derivatives ``dg/dd`` at ``x^0 + d`` and the
-        linearisation there."""
+        """``(J, lin, states, m)``: the rows' derivatives ``dg/dd`` at ``x^0 + d`` (a
+        :class:`~loadcap.newton_matrix.RowJacobian`), the linearisation there, the check
+        points' states and the payload."""
         traj, m = self.trajectory_of(d)
         states = self.points.states(traj)
         lin = self.dynamics.linearise(*states, m)
-        G_act, _, _ = actuator_rows(self.layout, lin, states[1], self.actuators, self.points)
-        return sp.vstack([G_act, self.G_lin], format="csr"), lin, states, m
+        return RowJacobian(self.stencil, lin, self.ct, self.cv, self.G_lin), lin, states, m
 
     # ------------------------------------------------------------------ the phase
     def run(

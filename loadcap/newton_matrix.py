@@ -91,14 +91,20 @@ class NewtonPattern:
         The band order (:func:`loadcap.kkt.time_order`).
     equation_regularisation : float
         ``epsilon`` of the lower right block.
+    stencil : (C L, N) sparse matrix, optional
+        :func:`extended_stencil` of ``layout`` and ``points`` (built when not given).
     """
 
-    def __init__(self, layout, points, G_linear, A, order, equation_regularisation=1e-12):
+    def __init__(
+        self, layout, points, G_linear, A, order, equation_regularisation=1e-12, stencil=None
+    ):
         N, E_rows = layout.size, A.shape[0]
         self.size = M = N + E_rows
         self.L = L = 3 * layout.n + 1
         self.C = C = points.count
-        l1, l2, p, q, val, c = _pairs_by_group(extended_stencil(layout, points), L)
+        if stencil is None:
+            stencil = extended_stencil(layout, points)
+        l1, l2, p, q, val, c = _pairs_by_group(stencil, L)
         block_col = (c * L + l1) * L + l2
         _, _, gp, gq, gval, g_row = _pairs_by_group(sp.csr_matrix(G_linear), 1)
         A = sp.coo_matrix(A)
@@ -183,3 +189,67 @@ def lagrangian_blocks(H: np.ndarray, Hm: np.ndarray) -> np.ndarray:
     out[:, 0, 1:] = Hm
     out[:, 1:, 0] = Hm
     return out
+
+
+class RowJacobian:
+    """The phase's rows' Jacobian ``J`` ``(C R n + R_G, N)`` as products, without the matrix.
+
+    Actuator row ``(c, r, i)`` has the gradient ``g_cri = ct_ri u_ci + cv_ri e_{v_i}`` in
+    ``y_c = E_c z`` (module docstring), so ``J z`` and ``J^T w`` are the stencil ``E``, one
+    contraction with ``u`` per check point and the constant linear rows ``G``; the same
+    numbers as the LP's actuator rows (:func:`loadcap.transcription.actuator_rows`) stacked
+    on ``G``, at a tenth of the cost of building those (measured 7.5 ms a UR5 step at 100
+    nodes for the sparse rows).
+
+    Parameters
+    ----------
+    E : (C L, N) sparse matrix
+        :func:`extended_stencil`.
+    lin : Linearisation
+        At the C check points.
+    ct, cv : (R, n) arrays
+    G_linear : (R_G, N) sparse matrix
+    """
+
+    def __init__(self, E, lin, ct, cv, G_linear):
+        self.E, self.ct, self.cv, self.G = E, ct, cv, G_linear
+        C, n = lin.w.shape
+        self.C, self.n = C, n
+        self.U = np.concatenate([lin.w[:, :, None], lin.dtau_dq, lin.dtau_dv, lin.dtau_da], axis=2)
+        self.n_act = C * ct.size
+        self.shape = (self.n_act + G_linear.shape[0], E.shape[1])
+
+    def __matmul__(self, z: np.ndarray) -> np.ndarray:
+        """``J z`` ``(rows,)`` for ``z`` ``(N,)``."""
+        y = (self.E @ z).reshape(self.C, -1)
+        du = np.einsum("cix,cx->ci", self.U, y)  # (C, n): u_ci . y_c
+        dv = y[:, 1 + self.n : 1 + 2 * self.n]
+        act = self.ct[None] * du[:, None, :] + self.cv[None] * dv[:, None, :]
+        return np.concatenate([act.reshape(-1), self.G @ z])
+
+    @property
+    def T(self) -> _Transposed:
+        return _Transposed(self)
+
+    def rmatvec(self, w: np.ndarray) -> np.ndarray:
+        """``J^T w`` ``(N,)`` for ``w`` ``(rows,)``."""
+        w_act = w[: self.n_act].reshape(self.C, *self.ct.shape)
+        a = np.einsum("cri,ri->ci", w_act, self.ct)
+        b = np.einsum("cri,ri->ci", w_act, self.cv)
+        y = np.einsum("ci,cix->cx", a, self.U)
+        y[:, 1 + self.n : 1 + 2 * self.n] += b
+        return self.E.T @ y.reshape(-1) + self.G.T @ w[self.n_act :]
+
+    def toarray(self) -> np.ndarray:
+        """``J`` dense (for tests)."""
+        return np.stack([self @ e for e in np.eye(self.shape[1])], axis=1)
+
+
+class _Transposed:
+    """``J.T`` of a :class:`RowJacobian`: ``J.T @ w`` is :meth:`RowJacobian.rmatvec`."""
+
+    def __init__(self, jacobian: RowJacobian):
+        self.jacobian = jacobian
+
+    def __matmul__(self, w: np.ndarray) -> np.ndarray:
+        return self.jacobian.rmatvec(w)

@@ -3,8 +3,8 @@ against the same matrix assembled term by term with scipy's sparse products.
 
 Reference: ``H_L`` from :func:`loadcap.eqp.lagrangian_hessian_columns` (the stencil's
 ``S^T H S``, tested against second differences in test_second_order), ``J^T Sigma J`` with
-``J`` the rows' Jacobian of the phase (:meth:`InteriorPoint.jacobian`, the LP's actuator rows
-and the linear rows), the diagonal, and ``[[W, A^T], [A, -eps I]]`` by ``bmat``; at random
+``J`` the LP's actuator rows (:func:`loadcap.transcription.actuator_rows`) stacked on the
+linear rows, the diagonal, and ``[[W, A^T], [A, -eps I]]`` by ``bmat``; at random
 positive slacks and multipliers about an LP iterate of the seed arm (3 DOF, trapezoid with
 midpoints) and a UR5 (6 DOF).  Tolerance: 1e-12 of the matrix's largest entry (the two
 differ by the order of the floating-point sums only).
@@ -19,6 +19,7 @@ import scipy.sparse.linalg as spla
 
 from loadcap.eqp import lagrangian_hessian_columns, torque_multipliers
 from loadcap.newton_matrix import actuator_blocks, extended_stencil
+from loadcap.transcription import actuator_rows
 from tests.test_interior import _lp_start, _new_phase
 
 TASKS = [("robots/yang3dof.toml", 12), ("robots/ur5.toml", 8)]
@@ -31,7 +32,9 @@ def _phase_at_random_duals(path: str, nodes: int, seed: int = 0):
     rng = np.random.default_rng(seed)
     N = phase.layout.size
     d = 1e-3 * rng.normal(size=N) * np.sqrt(1.0 / phase.inv_scale2)
-    J, lin, states, m = phase.jacobian(d)
+    _, lin, states, m = phase.jacobian(d)
+    G_act = actuator_rows(phase.layout, lin, states[1], phase.actuators, phase.points)[0]
+    J = sp.vstack([G_act, phase.G_lin], format="csr")  # the reference rows
     rows = J.shape[0]
     z = rng.uniform(0.1, 10.0, rows)
     s = rng.uniform(0.01, 1.0, rows)
@@ -96,3 +99,19 @@ def test_actuator_blocks_are_the_rows_gauss_newton_term():
     reference = (J_act.T @ sp.diags(sigma) @ J_act).toarray()
     assert np.max(np.abs(mine - reference)) <= 1e-12 * np.max(np.abs(reference))
     assert blocks.shape == (C, L, L)
+
+
+@pytest.mark.parametrize("path, nodes", TASKS)
+def test_row_jacobian_products_equal_the_sparse_rows(path, nodes):
+    """``J z`` and ``J^T w`` of the phase's RowJacobian against the LP's actuator rows
+    stacked on the linear rows, at random ``z`` and ``w``."""
+    phase, d, J, lin, states, m, z, s = _phase_at_random_duals(path, nodes, seed=4)
+    mine = phase.jacobian(d)[0]
+    assert mine.shape == J.shape
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=J.shape[1])
+    w = rng.normal(size=J.shape[0])
+    forward, reference = mine @ x, J @ x
+    assert np.max(np.abs(forward - reference)) <= 1e-12 * np.max(np.abs(reference))
+    back, reference = mine.T @ w, J.T @ w
+    assert np.max(np.abs(back - reference)) <= 1e-12 * np.max(np.abs(reference))
