@@ -153,21 +153,25 @@ class NewtonPattern:
         return KKTFactor(self.matrix(values).tocsc(), None)
 
 
-def actuator_blocks(lin, sigma: np.ndarray, ct: np.ndarray, cv: np.ndarray) -> np.ndarray:
+def torque_gradients(lin) -> np.ndarray:
+    """``u_ci = (w_i, d tau_i / d(q, v, a))`` per check point and joint, ``(C, n, L)``: the
+    torques' gradients in the extended state ``y_c`` (module docstring)."""
+    return np.concatenate([lin.w[:, :, None], lin.dtau_dq, lin.dtau_dv, lin.dtau_da], axis=2)
+
+
+def actuator_blocks(U: np.ndarray, sigma: np.ndarray, ct: np.ndarray, cv: np.ndarray):
     """``sum_{r,i} sigma_cri g_cri g_cri^T`` per check point, ``(C, L, L)``.
 
     Parameters
     ----------
-    lin : Linearisation
-        At the C check points (``dtau_dq``, ``dtau_dv``, ``dtau_da`` (C, n, n), ``w``
-        (C, n)).
+    U : (C, n, L) array
+        :func:`torque_gradients` at the C check points.
     sigma : (C, R, n) array
         ``z / s`` of the actuator rows.
     ct, cv : (R, n) arrays
         ``c_tau / rhs`` and ``c_v / rhs``.
     """
-    C, n = lin.w.shape
-    U = np.concatenate([lin.w[:, :, None], lin.dtau_dq, lin.dtau_dv, lin.dtau_da], axis=2)
+    n = U.shape[1]
     alpha = np.einsum("cri,ri->ci", sigma, ct * ct)
     beta = np.einsum("cri,ri->ci", sigma, ct * cv)
     gamma = np.einsum("cri,ri->ci", sigma, cv * cv)
@@ -215,7 +219,7 @@ class RowJacobian:
         self.E, self.ct, self.cv, self.G = E, ct, cv, G_linear
         C, n = lin.w.shape
         self.C, self.n = C, n
-        self.U = np.concatenate([lin.w[:, :, None], lin.dtau_dq, lin.dtau_dv, lin.dtau_da], axis=2)
+        self.U = torque_gradients(lin)
         self.n_act = C * ct.size
         self.shape = (self.n_act + G_linear.shape[0], E.shape[1])
 

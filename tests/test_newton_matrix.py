@@ -18,7 +18,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from loadcap.eqp import lagrangian_hessian_columns, torque_multipliers
-from loadcap.newton_matrix import actuator_blocks, extended_stencil
+from loadcap.newton_matrix import actuator_blocks, extended_stencil, torque_gradients
 from loadcap.transcription import actuator_rows
 from tests.test_interior import _lp_start, _new_phase
 
@@ -63,7 +63,7 @@ def test_pattern_values_equal_the_sparse_assembly(path, nodes):
     sigma = z / s
     diagonal = 1e-3 * phase.inv_scale2
     values = phase.newton.values(
-        phase._blocks(it, lin, states, m, sigma), sigma[phase.n_act :], diagonal
+        phase._blocks(it, torque_gradients(lin), states, m, sigma), sigma[phase.n_act :], diagonal
     )
     mine = phase.newton.matrix(values).toarray()
     reference = _reference_matrix(phase, J, states, m, z, s, diagonal).toarray()
@@ -92,7 +92,8 @@ def test_actuator_blocks_are_the_rows_gauss_newton_term():
     assert np.any(phase.cv != 0), "the seed arm's motor rows have speed terms"
     C, L = phase.points.count, 3 * phase.layout.n + 1
     sigma = (z / s)[: phase.n_act]
-    blocks = actuator_blocks(lin, sigma.reshape(C, *phase.ct.shape), phase.ct, phase.cv)
+    U = torque_gradients(lin)
+    blocks = actuator_blocks(U, sigma.reshape(C, *phase.ct.shape), phase.ct, phase.cv)
     E = extended_stencil(phase.layout, phase.points)
     mine = (E.T @ sp.block_diag(list(blocks)) @ E).toarray()
     J_act = J[: phase.n_act]
