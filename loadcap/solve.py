@@ -84,22 +84,25 @@ def hand_model(task: Task):
     return RodriguesLagrangeModel.from_urdf(**hand_model_arguments(task))
 
 
-def _import_hand_model_in_background() -> None:
-    """Start importing the Rodrigues-Lagrange model's module in a thread of this process,
-    where no child process builds the model (:mod:`~loadcap.dynamics.hand_process`): it
-    then interleaves with the solve rather than starting at the verification.  The import
-    lock makes the verification's own import wait for it."""
+def _import_hand_model_in_background(arguments: dict) -> None:
+    """Start importing what the Rodrigues-Lagrange model needs (yourdfpy) in a thread of
+    this process, where no child process builds the model
+    (:mod:`~loadcap.dynamics.hand_process`) and the cache does not hold it
+    (:mod:`~loadcap.dynamics.hand_cache`): it then interleaves with the solve rather than
+    starting at the verification.  The import lock makes the verification's own import wait
+    for it."""
     import atexit
     import sys
     import threading
 
-    name = f"{__package__}.dynamics.rodrigues_lagrange"
-    if name in sys.modules:
+    from .dynamics import hand_cache
+
+    if "yourdfpy" in sys.modules or hand_cache.has(arguments):
         return
 
     def load() -> None:
         try:
-            importlib.import_module(name)
+            importlib.import_module("yourdfpy")
         except Exception:  # the verification's own import reports it
             pass
 
@@ -523,9 +526,10 @@ def solve(
         # the cross-check model is built in another process meanwhile (hand_process)
         from .dynamics import hand_process
 
-        child = hand_process.start(hand_model_arguments(task))
+        arguments = hand_model_arguments(task)
+        child = hand_process.start(arguments)
         if child is None:
-            _import_hand_model_in_background()
+            _import_hand_model_in_background(arguments)
     try:
         return _solve(task, initial, callback, clock, child)
     finally:

@@ -7,6 +7,7 @@ two check loadcap's loading, locking and payload handling rather than repeat the
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,6 +16,11 @@ import pinocchio as pin
 import pytest
 
 from loadcap.robot import Robot, example_robot_urdf, load_robot
+
+#: the cross-check model's disk cache (loadcap.dynamics.hand_cache) is off for the suite,
+#: child processes included: every test builds its models from the URDF, whatever the
+#: machine ran before; tests/test_hand_cache.py turns it on in a temporary folder
+os.environ["LOADCAP_CACHE_DIR"] = "off"
 
 TESTS = Path(__file__).resolve().parent
 ROOT = TESTS.parent

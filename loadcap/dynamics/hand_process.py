@@ -50,6 +50,8 @@ def _serve(connection) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is the parent's to handle
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the parent's Terminated handler
     try:
+        import yourdfpy  # noqa: F401  (the slow import, before the task is known)
+
         from .rodrigues_lagrange import RodriguesLagrangeModel
     except BaseException as exc:
         failure: BaseException | None = _portable(exc)
@@ -145,6 +147,13 @@ def start(arguments: dict) -> ChildModel | None:
     :func:`start_early` forked, else a new one; None when none can be started (then build
     the model in this process).  ``arguments`` must pickle (paths, strings, arrays)."""
     global _early
+    from . import hand_cache
+
+    if hand_cache.has(arguments):  # built here from the cache in milliseconds
+        if _early is not None:
+            _early.close(grace_s=0.0)
+            _early = None
+        return None
     child, _early = (_early, None) if _early is not None else (_fork(), None)
     if child is not None and not child.build(arguments):
         return None
@@ -213,13 +222,14 @@ class ChildModel:
             raise value
         return value
 
-    def close(self) -> None:
-        """Stop the child (at once if it is still busy: it holds nothing of value)."""
+    def close(self, grace_s: float = 0.2) -> None:
+        """Stop the child (after ``grace_s`` seconds if it is still busy: it holds nothing
+        of value)."""
         try:
             self._connection.send(("close",))
         except (OSError, ValueError):
             pass
-        self._process.join(0.2)
+        self._process.join(grace_s)
         if self._process.is_alive():
             self._process.terminate()
             self._process.join(1.0)

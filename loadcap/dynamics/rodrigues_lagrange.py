@@ -63,11 +63,14 @@ import os
 import xml.etree.ElementTree as ElementTree
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import yourdfpy
 
 from ..errors import FrameNotFound, InputError, ModelError
+
+if TYPE_CHECKING:  # imported where a URDF is read: its import takes ~1.8 s (hand_cache)
+    import yourdfpy
 
 __all__ = ["RodriguesLagrangeModel"]
 
@@ -229,6 +232,19 @@ class RodriguesLagrangeModel:
             Payload inertia about its centre of mass per kilogram, body-frame axes.
         gravity : (3,) array, m/s^2
         """
+        self._parameters = {
+            "joint_names": list(joint_names),
+            "joint_types": list(joint_types),
+            "axes": np.array(axes, dtype=float),
+            "origins": np.array(origins, dtype=float),
+            "mass": np.array([b.mass for b in bodies], dtype=float),
+            "first_moment": np.array([b.first_moment for b in bodies], dtype=float),
+            "inertia_origin": np.array([b.inertia_origin for b in bodies], dtype=float),
+            "payload_body": int(payload_body),
+            "payload_com": np.array(payload_com, dtype=float),
+            "payload_unit_inertia": np.array(payload_unit_inertia, dtype=float),
+            "gravity": np.array(gravity, dtype=float),
+        }
         self.joint_names = list(joint_names)
         self.joint_types = list(joint_types)
         self.nv = len(self.joint_names)
@@ -259,6 +275,26 @@ class RodriguesLagrangeModel:
         self._before = idx[None, :] < idx[:, None]  # [j, k]: joint k < j
 
     # ------------------------------------------------------------------ building
+    def parameters(self) -> dict:
+        """The constructor's arguments (copies; bodies as ``mass`` (n,), ``first_moment``
+        (n, 3) and ``inertia_origin`` (n, 3, 3) arrays): :meth:`from_parameters` rebuilds
+        the model from them (:mod:`loadcap.dynamics.hand_cache` keeps them)."""
+        return {
+            k: (v.copy() if isinstance(v, np.ndarray) else list(v) if isinstance(v, list) else v)
+            for k, v in self._parameters.items()
+        }
+
+    @classmethod
+    def from_parameters(
+        cls, mass, first_moment, inertia_origin, **others
+    ) -> RodriguesLagrangeModel:
+        """The model of :meth:`parameters`' output."""
+        bodies = [
+            _BodyInertia(float(m), np.array(f, dtype=float), np.array(i, dtype=float))
+            for m, f, i in zip(mass, first_moment, inertia_origin, strict=True)
+        ]
+        return cls(bodies=bodies, **others)
+
     @classmethod
     def from_urdf(
         cls,
@@ -305,12 +341,27 @@ class RodriguesLagrangeModel:
         InputError
             A malformed payload, gravity or locked-joint value.
         """
+        from . import hand_cache
+
+        arguments = {
+            "path": path,
+            "payload_frame": payload_frame,
+            "payload_com": payload_com,
+            "payload_unit_inertia": payload_unit_inertia,
+            "locked_joints": locked_joints,
+            "gravity": gravity,
+        }
+        cached = hand_cache.load(arguments)
+        if cached is not None:
+            return cached
+        import yourdfpy
+
         try:
             urdf = yourdfpy.URDF.load(os.fspath(path), build_scene_graph=False, load_meshes=False)
         except (OSError, ValueError) as exc:
             raise ModelError(f"cannot read URDF {os.fspath(path)!r}: {exc}") from exc
         _check_inertial_elements(path)
-        return cls._from_robot(
+        model = cls._from_robot(
             urdf.robot,
             payload_frame=payload_frame,
             payload_com=payload_com,
@@ -318,6 +369,8 @@ class RodriguesLagrangeModel:
             locked_joints=locked_joints,
             gravity=gravity,
         )
+        hand_cache.store(arguments, model)
+        return model
 
     @classmethod
     def _from_robot(
