@@ -124,7 +124,8 @@ def test_a_cached_model_needs_no_yourdfpy_and_no_child(cache):
         print(json.dumps({{
             "child": child is not None,
             "yourdfpy": "yourdfpy" in sys.modules,
-            "hand_check": result.verification.get("hand_model_error") is None,
+            "rl_correction": result.verification.get("correction_rl_max"),
+            "discrepancy": result.verification.get("model_discrepancy"),
             "status": result.status,
         }}))
         """
@@ -137,4 +138,8 @@ def test_a_cached_model_needs_no_yourdfpy_and_no_child(cache):
     import json
 
     out = json.loads(done.stdout.strip().splitlines()[-1])
-    assert out == {"child": False, "yourdfpy": False, "hand_check": True, "status": "converged"}
+    assert out["child"] is False and out["yourdfpy"] is False
+    assert out["status"] == "converged"
+    # the cross-check ran on the cached model: the two models agree to rounding
+    assert out["rl_correction"] is not None and out["discrepancy"] is not None
+    assert 0.0 <= out["discrepancy"] <= 1e-9
