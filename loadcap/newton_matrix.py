@@ -185,11 +185,12 @@ def actuator_blocks(U: np.ndarray, sigma: np.ndarray, ct: np.ndarray, cv: np.nda
 
 
 def lagrangian_blocks(H: np.ndarray, Hm: np.ndarray) -> np.ndarray:
-    """The Lagrangian's blocks in ``y_c``: ``H`` ``(C, 3n, 3n)`` in ``(q, v, a)`` and the
-    payload coupling ``Hm`` ``(C, 3n)`` as ``(C, L, L)`` (``d^2 / dm^2 = 0``)."""
+    """The Lagrangian's blocks in ``y_c``: ``H`` ``(C, 3n, 3n)`` in ``(q, v, a)`` (symmetric,
+    as :func:`~loadcap.dynamics.second_order.lagrangian_hessian` returns it) and the payload
+    coupling ``Hm`` ``(C, 3n)`` as ``(C, L, L)`` (``d^2 / dm^2 = 0``)."""
     C, N, _ = H.shape
     out = np.zeros((C, N + 1, N + 1))
-    out[:, 1:, 1:] = 0.5 * (H + H.transpose(0, 2, 1))
+    out[:, 1:, 1:] = H
     out[:, 0, 1:] = Hm
     out[:, 1:, 0] = Hm
     return out
@@ -243,10 +244,6 @@ class RowJacobian:
         y = np.einsum("ci,cix->cx", a, self.U)
         y[:, 1 + self.n : 1 + 2 * self.n] += b
         return self.E.T @ y.reshape(-1) + self.G.T @ w[self.n_act :]
-
-    def toarray(self) -> np.ndarray:
-        """``J`` dense (for tests)."""
-        return np.stack([self @ e for e in np.eye(self.shape[1])], axis=1)
 
 
 class _Transposed:
