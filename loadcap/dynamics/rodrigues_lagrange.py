@@ -232,19 +232,6 @@ class RodriguesLagrangeModel:
             Payload inertia about its centre of mass per kilogram, body-frame axes.
         gravity : (3,) array, m/s^2
         """
-        self._parameters = {
-            "joint_names": list(joint_names),
-            "joint_types": list(joint_types),
-            "axes": np.array(axes, dtype=float),
-            "origins": np.array(origins, dtype=float),
-            "mass": np.array([b.mass for b in bodies], dtype=float),
-            "first_moment": np.array([b.first_moment for b in bodies], dtype=float),
-            "inertia_origin": np.array([b.inertia_origin for b in bodies], dtype=float),
-            "payload_body": int(payload_body),
-            "payload_com": np.array(payload_com, dtype=float),
-            "payload_unit_inertia": np.array(payload_unit_inertia, dtype=float),
-            "gravity": np.array(gravity, dtype=float),
-        }
         self.joint_names = list(joint_names)
         self.joint_types = list(joint_types)
         self.nv = len(self.joint_names)
@@ -264,7 +251,8 @@ class RodriguesLagrangeModel:
         # Per kilogram of payload, what the payload adds to its body.
         self._payload_body = int(payload_body)
         self._payload_com = np.array(payload_com, dtype=float)
-        self._payload_inertia_origin = np.array(payload_unit_inertia, dtype=float) + (
+        self._payload_unit_inertia = np.array(payload_unit_inertia, dtype=float)
+        self._payload_inertia_origin = self._payload_unit_inertia + (
             _parallel_axis(self._payload_com)
         )
         idx = np.arange(self.nv)
@@ -280,8 +268,17 @@ class RodriguesLagrangeModel:
         (n, 3) and ``inertia_origin`` (n, 3, 3) arrays): :meth:`from_parameters` rebuilds
         the model from them (:mod:`loadcap.dynamics.hand_cache` keeps them)."""
         return {
-            k: (v.copy() if isinstance(v, np.ndarray) else list(v) if isinstance(v, list) else v)
-            for k, v in self._parameters.items()
+            "joint_names": list(self.joint_names),
+            "joint_types": list(self.joint_types),
+            "axes": self._axes.copy(),
+            "origins": self._origins.copy(),
+            "mass": self._mass.copy(),
+            "first_moment": self._first_moment.copy(),
+            "inertia_origin": self._inertia_origin.copy(),
+            "payload_body": self._payload_body,
+            "payload_com": self._payload_com.copy(),
+            "payload_unit_inertia": self._payload_unit_inertia.copy(),
+            "gravity": self.gravity.copy(),
         }
 
     @classmethod
