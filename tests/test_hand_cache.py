@@ -9,9 +9,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import subprocess
-import sys
-import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +18,7 @@ import loadcap
 from loadcap.dynamics import hand_cache
 from loadcap.dynamics.rodrigues_lagrange import RodriguesLagrangeModel
 from loadcap.solve import hand_model_arguments
+from tests.test_hand_process import run
 
 ROOT = Path(__file__).resolve().parent.parent
 SEED_TASK = ROOT / "robots" / "yang3dof.toml"
@@ -112,7 +110,7 @@ def test_a_cached_model_needs_no_yourdfpy_and_no_child(cache):
     never imported, and the solve's cross-check still runs (on the cached model)."""
     task_args = hand_model_arguments(loadcap.load_task(SEED_TASK))
     RodriguesLagrangeModel.from_urdf(**task_args)
-    script = textwrap.dedent(
+    out = run(
         f"""
         import json, sys
         import loadcap
@@ -128,16 +126,9 @@ def test_a_cached_model_needs_no_yourdfpy_and_no_child(cache):
             "discrepancy": result.verification.get("model_discrepancy"),
             "status": result.status,
         }}))
-        """
+        """,
+        env={**os.environ, hand_cache.CACHE_ENV: str(cache)},
     )
-    env = {**os.environ, hand_cache.CACHE_ENV: str(cache)}
-    done = subprocess.run(
-        [sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=300
-    )
-    assert done.returncode == 0, done.stderr
-    import json
-
-    out = json.loads(done.stdout.strip().splitlines()[-1])
     assert out["child"] is False and out["yourdfpy"] is False
     assert out["status"] == "converged"
     # the cross-check ran on the cached model: the two models agree to rounding

@@ -25,14 +25,16 @@ pytestmark = pytest.mark.skipif(
 )
 
 
-def run(script: str) -> dict:
-    """Run ``script`` in a fresh interpreter; the JSON it prints last."""
+def run(script: str, env: dict | None = None) -> dict:
+    """Run ``script`` in a fresh interpreter (with ``env``, default this one's); the JSON it
+    prints last."""
     proc = subprocess.run(
         [sys.executable, "-c", textwrap.dedent(script)],
         capture_output=True,
         text=True,
         timeout=300,
         cwd=ROOT,
+        env=env,
     )
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout.strip().splitlines()[-1])
