@@ -12,6 +12,9 @@ $(BIN)/python:
 
 $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev,plot]'
+	# an editable install is not byte-compiled (a wheel is); where PYTHONDONTWRITEBYTECODE
+	# is set, every start would compile loadcap's sources again (~0.3 s)
+	$(BIN)/python -m compileall -q loadcap
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -34,6 +34,7 @@ Run ``python benchmarks/vs_ipopt.py [--quick]`` from the repository root (needs 
 
 from __future__ import annotations
 
+import compileall
 import dataclasses
 import json
 import math
@@ -194,6 +195,15 @@ def toml_text(data: dict) -> str:
             lines.append(f"\n[{key}]")
             lines += [f"{k} = {value(v)}" for k, v in item.items() if v is not None]
     return "\n".join(lines) + "\n"
+
+
+def compile_loadcap() -> str:
+    """Byte-compile the loadcap package the processes import, as ``pip install`` of a wheel
+    does: an editable install under ``PYTHONDONTWRITEBYTECODE`` would otherwise compile its
+    sources again at every start (measured ~0.3 s of a UR5 run).  Returns what was done."""
+    package = Path(loadcap.__file__).parent
+    done = compileall.compile_dir(str(package), quiet=1)
+    return f"compileall {'done' if done else 'failed (timings include compiling)'}"
 
 
 def run_loadcap(
@@ -490,7 +500,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     report.add(
         f"CasADi {casadi.__version__}; loadcap {'has' if has_ends else 'has no'} `ends` setting; "
         "loadcap's cross-check model cache (`loadcap/dynamics/hand_cache.py`) warm, as after a "
-        "first solve for that arm (each row's model built once, untimed, before its run)."
+        "first solve for that arm (each row's model built once, untimed, before its run); "
+        "loadcap's modules byte-compiled beforehand, as a wheel install (or `make`) leaves them "
+        f"({compile_loadcap()})."
     )
     report.add()
     held_rows, classic_rows = [], []
