@@ -735,6 +735,7 @@ class PayloadILP:
             self.points_of(current.trajectory),
             self.holding,
             self.scales,
+            smoothing=self.settings.interior_smoothing,
         )
         out = phase.run(
             current.trajectory,

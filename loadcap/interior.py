@@ -7,7 +7,8 @@ trajectory, this phase finishes with Newton steps on the perturbed KKT condition
 
 .. math::
 
-    \min_{d, s}\; -d_m + \frac{\rho}{2} \max(1, m) \|d / S\|^2 - \mu \sum_r \log s_r
+    \min_{d, s}\; -d_m + \frac{\rho}{2} \max(1, m) \|d / S\|^2
+    + \frac{w}{2} \max(1, m) \|\Delta d_a / S_a\|^2 - \mu \sum_r \log s_r
     \quad\text{s.t.}\quad
     c_r = g_r(x^0 + d) + s_r - 1 - \epsilon_r = 0, \qquad A d = b
 
@@ -15,22 +16,25 @@ where ``g_r`` are all limit rows (actuator rows at the check points, with the no
 inverse dynamics; the linear rows: joint ranges, control points, holding rows, ``m >= 0``),
 ``A d = b`` the scheme and the boundary equations (linear: they hold exactly on every
 iterate), ``rho`` (:data:`PROXIMAL`) a proximal weight on the step from the start in the trust
-scales ``S``, and ``epsilon`` a shift of :data:`SHIFT` that makes the LP's iterate (which sits
-*on* its active limits) strictly interior.  The slacks ``s`` are variables of their own
-(Nocedal & Wright, ch. 19; IPOPT): the first ones are centred on the LP's duals
-(``s = max(true slack, mu / z)``), so the start may exceed a row by ``mu / z`` and the steps
-take it back, instead of creeping away from the boundary.  With multipliers ``z`` one Newton
-step solves
+scales ``S``, ``w`` (the ``interior_smoothing`` setting) a second one on the step's changes of
+the accelerations between consecutive nodes (``Delta d_a``, :func:`acceleration_differences`;
+see :class:`InteriorPoint` for why), and ``epsilon`` a shift of :data:`SHIFT` that makes the
+LP's iterate (which sits *on* its active limits) strictly interior.  The slacks ``s`` are
+variables of their own (Nocedal & Wright, ch. 19; IPOPT): the first ones are centred on the
+LP's duals (``s = max(true slack, mu / z)``), so the start may exceed a row by ``mu / z`` and
+the steps take it back, instead of creeping away from the boundary.  With multipliers ``z``
+one Newton step solves
 
 .. math::
 
-    \begin{pmatrix} H_L + (\rho + \delta) D + J^T \Sigma J & A^T \\ A & -\varepsilon I
+    \begin{pmatrix} H_L + (\rho + \delta) D + W + J^T \Sigma J & A^T \\ A & -\varepsilon I
     \end{pmatrix}
     \begin{pmatrix} \Delta \\ y \end{pmatrix} =
-    \begin{pmatrix} e_m - \rho D d - J^T (\mu / s + \Sigma c) \\ b - A d \end{pmatrix},
+    \begin{pmatrix} e_m - (\rho D + W) d - J^T (\mu / s + \Sigma c) \\ b - A d \end{pmatrix},
     \qquad \Delta s = -c - J \Delta, \qquad \Delta z = \mu / s - z - \Sigma \Delta s
 
-with ``Sigma = diag(z / s)``, ``D = max(1, m) diag(1 / S^2)`` and
+with ``Sigma = diag(z / s)``, ``D = max(1, m) diag(1 / S^2)``,
+``W = w max(1, m) Delta^T Delta / S_a^2`` and
 ``H_L = sum_c lam_c nabla^2 tau_c`` the Hessian of the Lagrangian
 (:mod:`loadcap.dynamics.second_order`, the payload-state coupling included;
 ``lam_{c,i} = sum_r z_{c,r,i} c_tau / rhs``), the matrix assembled on one pattern for the
@@ -166,15 +170,50 @@ class InteriorPoint:
         Rows of holding the payload at rest (:mod:`loadcap.holding`).
     scales : (S_q, S_v, S_a, S_m)
         The loop's trust scales (rad, rad/s, rad/s^2, kg): ``D`` of the regularisation.
+    smoothing : float, dimensionless
+        ``w`` of the module docstring (the ``interior_smoothing`` setting; 0: off).
+
+    Notes
+    -----
+    Why the second proximal term.  Under the trapezoid, accelerations alternating from node
+    to node, ``a_k = (-1)^k c``, leave the positions and rates at the nodes and the
+    midpoints' accelerations unchanged (``v_{k+1} - v_k = h (a_k + a_{k+1}) / 2``): only
+    the nodes' torques and the midpoints' rates see them.  Where no such row is near its
+    limit (a light joint), the barrier problem is almost flat along that mode and the
+    Newton steps run along it: measured on a classic xArm7 transfer (100 nodes), at
+    ``mu = 1e-6`` steps of 5-200 trust scales ``S_a``, all in the accelerations, with
+    consecutive nodes' changes ~1.3 times the largest (a ringing), each near-solved iterate
+    followed by one that undid it; the phase ran out of its 80 steps there (39 at that
+    ``mu``).  The term costs nothing for a smooth change (its differences are ``h`` times
+    its jerk) and holds the ringing to what the payload pays for.  Measured, default
+    ``w = 1e-8`` against 0 (same code, in-process): xArm7 classic 80 (out of steps) + 7
+    polishing LPs + 2 refinements -> 49 + 42 steps, 21.6302 -> 21.6326 kg; classic Panda
+    lift 80 + 38 + 37 steps (two refinements) -> 42, 17.1962 -> 17.1515 kg (-0.26 %);
+    classic UR5 transfer 69 -> 45 steps, 47.9510 -> 47.9390 kg (-0.025 %); the seed task
+    86.4728 -> 86.4694 kg.  ``w = 1e-9`` left the ringing (xArm7 out of steps), ``1e-7``
+    cost up to 2 % (xArm7 21.475 kg); re-centring the term at each barrier stage kept the
+    payloads but took the steps back (UR5 65, Panda lift 80 + 80 + 58).  The payload's
+    cost is the price of the ringing the exact optimum of the transcription rides; ``0``
+    solves that exactly (slower).
     """
 
-    def __init__(self, dynamics, actuators, boundary, points: CheckPoints, holding, scales):
+    def __init__(
+        self,
+        dynamics,
+        actuators,
+        boundary,
+        points: CheckPoints,
+        holding,
+        scales,
+        smoothing: float = 0.0,
+    ):
         self.dynamics = dynamics
         self.actuators = actuators
         self.boundary = boundary
         self.points = points
         self.holding = holding
         self.scales = scales
+        self.smoothing = float(smoothing)
         c_tau, c_v, rhs = actuators.inequalities()
         self.ct = c_tau / rhs
         self.cv = c_v / rhs
@@ -209,10 +248,19 @@ class InteriorPoint:
         if N != 1 + 3 * layout.nodes * layout.n:
             raise ValueError("the interior-point phase takes the columns (m, q, v, a) only")
         self.stencil = extended_stencil(layout, points)
+        # the smoothing term's rows join the linear rows in the matrix, at a fixed weight
+        self.differences = acceleration_differences(layout)
+        a_scale = self.scales[2]
+        self.smoothing_weight = self.smoothing * max(1.0, payload_kg) / a_scale**2
         self.newton = NewtonPattern(
-            layout, points, self.G_lin, self.A, time_order(layout.nodes, layout.n, self.A),
+            layout,
+            points,
+            sp.vstack([self.G_lin, self.differences], format="csr"),
+            self.A,
+            time_order(layout.nodes, layout.n, self.A),
             stencil=self.stencil,
         )
+        self.sigma_smoothing = np.full(self.differences.shape[0], self.smoothing_weight)
         self.grad_f = np.zeros(N)
         self.grad_f[0] = -1.0
         q_scale, v_scale, a_scale, m_scale = self.scales
@@ -421,7 +469,7 @@ class InteriorPoint:
         c = it.s - it.s_true
         values = self.newton.values(
             self._blocks(it, J.U, states, m, sigma),
-            sigma[self.n_act :],
+            np.concatenate([sigma[self.n_act :], self.sigma_smoothing]),
             self._proximal_weights(it),
         )
         gradient = self._gradient(it, it.d)
@@ -486,9 +534,12 @@ class InteriorPoint:
 
     def _measures(self, it: _Iterate, d, s, s_true) -> tuple[float, float]:
         """``(theta, phi)``: the rows' infeasibility ``||s - s_true||_1`` (limit use) and the
-        barrier objective ``-m + rho/2 max(1, m) |d/S|^2 - mu sum log s`` (kg)."""
+        barrier objective ``-m + rho/2 max(1, m) |d/S|^2 + w/2 max(1, m) |Delta d_a/S_a|^2
+        - mu sum log s`` (kg)."""
         theta = float(np.sum(np.abs(s - s_true)))
+        changes = self.differences @ d
         proximal = 0.5 * float(np.sum(self._proximal_weights(it) * d * d))
+        proximal += 0.5 * self.smoothing_weight * float(changes @ changes)
         return theta, float(self.grad_f @ d + proximal - it.mu * np.sum(np.log(s)))
 
     def _proximal_weights(self, it: _Iterate) -> np.ndarray:
@@ -496,8 +547,10 @@ class InteriorPoint:
         return PROXIMAL * it.scale_m * self.inv_scale2
 
     def _gradient(self, it: _Iterate, d: np.ndarray) -> np.ndarray:
-        """Gradient of the phase's objective ``-m + rho/2 max(1, m) |d/S|^2`` at ``d``."""
-        return self.grad_f + self._proximal_weights(it) * d
+        """Gradient of the phase's objective (:meth:`_measures` without the barrier) at
+        ``d``."""
+        smoothing = self.smoothing_weight * (self.differences.T @ (self.differences @ d))
+        return self.grad_f + self._proximal_weights(it) * d + smoothing
 
     def _trial(self, d, s):
         """The true slacks at ``d`` and ``s`` reset up to them (a slack below its row's
@@ -569,6 +622,22 @@ class InteriorPoint:
         d_new = d + e
         s_new, s_true_new = self._trial(d_new, s + ds)
         return self._measures(it, d_new, s_new, s_true_new), d_new, s_new, s_true_new
+
+
+def acceleration_differences(layout) -> sp.csr_matrix:
+    """``Delta`` ``((K - 1) n, N)``: row ``(k, i)`` is ``a_{k+1,i} - a_{k,i}`` of the
+    columns ``(m, q, v, a)`` of ``layout`` (accelerations node-major, as
+    :meth:`~loadcap.transcription.Layout.slices` orders them)."""
+    K, n = layout.nodes, layout.n
+    first = layout.slices()["a"].start
+    rows = np.arange((K - 1) * n)
+    return sp.csr_matrix(
+        (
+            np.concatenate([-np.ones(rows.size), np.ones(rows.size)]),
+            (np.concatenate([rows, rows]), np.concatenate([first + rows, first + rows + n])),
+        ),
+        shape=((K - 1) * n, layout.size),
+    )
 
 
 @dataclass

@@ -86,6 +86,15 @@ class SolverSettings:
         IPOPT solve finds, to 6 digits) in ~45 Newton steps.
     interior_steps : int
         Largest number of Newton steps of the phase.
+    interior_smoothing : float, dimensionless
+        Weight ``w`` of the phase's proximal term on its steps' changes of the accelerations
+        between consecutive nodes, ``w/2 max(1 kg, m) |Delta d_a / S_a|^2`` (see
+        :class:`loadcap.interior.InteriorPoint`): it holds back a ringing of the node
+        accelerations that the trapezoid leaves almost free, along which the Newton steps
+        otherwise wander.  Measured, 1e-8 against 0: the phase's steps on classic 6- and
+        7-DOF transfers 69 -> 45 (UR5), 80 (out of steps) -> 49 (xArm7), and no refinement
+        where two were needed (Panda lift), at 0.01-0.3 % of the payload (the ringing the
+        exact optimum of the transcription rides); 0 solves the transcription exactly, slower.
     interior_trigger : float, dimensionless
         The phase starts after an accepted LP that gained less than this fraction of the
         payload (or at LP stationarity), once at least three LPs of the payload phase were
@@ -202,6 +211,7 @@ class SolverSettings:
     proximal_weight: float = 0.0
     interior_point: bool = True
     interior_steps: int = 80
+    interior_smoothing: float = 1e-8
     interior_trigger: float = 2e-3
     second_order: bool = False
     second_order_steps: int = 12
@@ -273,6 +283,16 @@ class SolverSettings:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise InputError(f"{name} must be a finite number > 0, got {value!r}")
         self._check_integer("interior_steps", 1, "a positive integer")
+        smoothing = self.interior_smoothing
+        if not (
+            isinstance(smoothing, (int, float))
+            and not isinstance(smoothing, bool)
+            and math.isfinite(smoothing)
+            and smoothing >= 0
+        ):
+            raise InputError(
+                f"interior_smoothing must be a finite number >= 0 (0: off), got {smoothing!r}"
+            )
         self._check_integer("progress_window", 0, "a non-negative integer (0: off)")
         if not self.min_trust_radius <= self.initial_trust_radius <= self.max_trust_radius:
             raise InputError("trust radii must satisfy min <= initial <= max")

@@ -249,11 +249,21 @@ def test_refinement_makes_a_failing_grid_pass(seed_task):
 
 
 def test_check_points_where_the_excess_is_make_the_same_grid_pass(seed_task):
-    """The seed task at 20 nodes exceeds its limits between the check points by ~1.8 % in
-    one interval: with a 0.5 % tolerance, one check point at the dense point of largest
+    """The seed task at 20 nodes, solved exactly (``interior_smoothing = 0``: the answer
+    rides the trapezoid's ringing), exceeds its limits between the check points by ~1.8 %
+    in one interval: with a 0.5 % tolerance, one check point at the dense point of largest
     excess, on the same grid, makes it pass; the dense check of independent code (the
-    scheme's curves, every limit row) then finds at most the tolerance."""
-    result = loadcap.solve(seed_task, nodes=20, dense_tolerance=0.005, simulate=False)
+    scheme's curves, every limit row) then finds at most the tolerance.  With the default
+    smoothing the same solve passes on its first grid (measured 0.12 % over, 85.8936 kg
+    against the exact 85.8946), within 2e-4 of the payload."""
+    smooth = loadcap.solve(seed_task, nodes=20, dense_tolerance=0.005, simulate=False)
+    assert smooth.status == "converged", smooth.message
+    assert [g["nodes"] for g in smooth.grids][-1:] == [20] and smooth.grids[-1]["verified"]
+    assert not smooth.grids[-1].get("check_points_added")
+    result = loadcap.solve(
+        seed_task, nodes=20, dense_tolerance=0.005, simulate=False, interior_smoothing=0.0
+    )
+    assert smooth.payload_kg == pytest.approx(result.payload_kg, rel=2e-4)
     assert result.status == "converged", result.message
     assert [g["nodes"] for g in result.grids][-2:] == [20, 20]
     first, last = result.grids[-2], result.grids[-1]

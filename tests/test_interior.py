@@ -35,9 +35,16 @@ def _lp_start(path: str, nodes: int, lps: int, **settings):
 
 
 def _new_phase(task, ilp, traj) -> InteriorPoint:
-    """The interior-point phase on ``traj``'s check points, with the loop's scales."""
+    """The interior-point phase on ``traj``'s check points, with the loop's scales and the
+    task's smoothing (as the loop builds it)."""
     return InteriorPoint(
-        ilp.dynamics, task.actuators, ilp.boundary, ilp.points_of(traj), ilp.holding, ilp.scales
+        ilp.dynamics,
+        task.actuators,
+        ilp.boundary,
+        ilp.points_of(traj),
+        ilp.holding,
+        ilp.scales,
+        smoothing=task.settings.interior_smoothing,
     )
 
 
@@ -202,9 +209,11 @@ def test_kkt_error_counts_true_excess_not_a_far_rows_slack_gap():
 
 def test_the_phase_steps_on_the_objective_it_measures():
     """The Newton step's right-hand side and the line search's slope use the gradient of the
-    objective the filter measures (the proximal term included): the barrier objective's
+    objective the filter measures (the proximal terms included): the barrier objective's
     directional derivative by central differences equals ``gradient @ dx`` (1e-6 relative),
-    and so does its proximal part (1e-4 relative) far from the start."""
+    and so do its proximal parts (1e-4 relative) far from the start: ``rho`` on ``d / S`` and
+    the smoothing term on the accelerations' differences between nodes (written here with
+    ``np.diff``, not the phase's operator)."""
     from loadcap import interior
 
     task, ilp, traj, current = _lp_start("robots/yang3dof.toml", 20, 3)
@@ -224,7 +233,47 @@ def test_the_phase_steps_on_the_objective_it_measures():
     # the proximal part alone (the payload's slope taken out), against the closed form
     proximal = interior.PROXIMAL * it.scale_m * float(np.sum(phase.inv_scale2 * d * dx))
     assert abs(proximal) > 1e-8
+    # and the smoothing term's: w max(1, m) / S_a^2 (Delta d) . (Delta dx), Delta by hand
+    a = phase.layout.slices()["a"]
+    shape = (phase.layout.nodes, phase.layout.n)
+    change_d, change_dx = (np.diff(x[a].reshape(shape), axis=0) for x in (d, dx))
+    weight = task.settings.interior_smoothing * it.scale_m / ilp.scales[2] ** 2
+    smoothing = weight * float(np.sum(change_d * change_dx))
+    assert abs(smoothing) > 1e-8
+    proximal += smoothing
     assert (up - down) / (2 * h) - float(phase.grad_f @ dx) == pytest.approx(proximal, rel=1e-4)
+
+
+def test_the_smoothing_term_sees_the_trapezoids_ringing_mode():
+    """Why the term exists: accelerations alternating from node to node leave the
+    trapezoid's positions and rates at every node unchanged (to 1e-15, by its own
+    integration) and the midpoints' accelerations too, so only the node torques and the
+    midpoints' rates see them; ``acceleration_differences`` gives that mode ``2 c`` per
+    joint and interval, and a constant acceleration 0."""
+    from loadcap.interior import acceleration_differences
+    from loadcap.trajectory import integrate
+
+    K, n, h = 11, 2, 0.1
+    c = np.array([0.7, -1.3])
+    ringing = (-1.0) ** np.arange(K)[:, None] * c
+    q, v = integrate(ringing, np.zeros(n), np.zeros(n), h, "trapezoid")
+    assert np.max(np.abs(q)) <= 1e-15 and np.max(np.abs(v)) <= 1e-15
+    assert np.max(np.abs(ringing[:-1] + ringing[1:]) / 2) == 0.0  # the midpoints' a
+    layout = Layout(K, n)
+    x = np.zeros(layout.size)
+    a = layout.slices()["a"]
+    x[a] = ringing.ravel()
+    changes = (acceleration_differences(layout) @ x).reshape(K - 1, n)
+    assert np.allclose(np.abs(changes), 2 * np.abs(c), rtol=0, atol=1e-15)
+    x[a] = np.tile(c, K)
+    assert np.max(np.abs(acceleration_differences(layout) @ x)) == 0.0
+
+
+@pytest.mark.parametrize("bad", [-1e-9, float("nan"), float("inf"), "1e-8", True])
+def test_a_bad_smoothing_weight_is_named(bad):
+    with pytest.raises(loadcap.InputError, match="interior_smoothing must be a finite number"):
+        loadcap.SolverSettings(interior_smoothing=bad)
+    assert loadcap.SolverSettings(interior_smoothing=0).interior_smoothing == 0
 
 
 def test_the_phase_ends_once_its_trajectory_carries_the_payload_bound():

@@ -120,7 +120,8 @@ def test_damped_settings_stay_planar_from_one_start_and_two_starts_leave_the_pla
     optima = two.starts["optima"]
     assert [o["starts"] for o in optima] == [1, 1]
     assert optima[1]["payload_kg"] == pytest.approx(one.payload_kg, rel=1e-6)
-    assert "distinct optima: 86.47" in two.summary()
+    assert f"distinct optima: {optima[0]['payload_kg']:.4f} kg" in two.summary()
+    assert optima[0]["payload_kg"] == pytest.approx(SEED_OPTIMUM_KG, rel=1e-4)
 
 
 def test_default_settings_find_the_optimum_from_the_default_and_a_planar_start(seed):

@@ -41,12 +41,29 @@ def _phase_at_random_duals(path: str, nodes: int, seed: int = 0):
     return phase, d, J, lin, states, m, z, s
 
 
+def _smoothing_hessian(layout) -> sp.csr_matrix:
+    """``Delta^T Delta`` with ``Delta`` the accelerations' differences between consecutive
+    nodes, built here from the layout's node-major acceleration columns."""
+    K, n = layout.nodes, layout.n
+    index = np.arange(layout.size)[layout.slices()["a"]].reshape(K, n)
+    rows = np.arange((K - 1) * n)
+    delta = sp.csr_matrix(
+        (
+            np.r_[np.ones(rows.size), -np.ones(rows.size)],
+            (np.r_[rows, rows], np.r_[index[1:].ravel(), index[:-1].ravel()]),
+        ),
+        shape=((K - 1) * n, layout.size),
+    )
+    return (delta.T @ delta).tocsr()
+
+
 def _reference_matrix(phase, J, states, m, z, s, diagonal):
     lam = torque_multipliers(
         z[: phase.n_act], np.arange(phase.n_act), phase.n_act, phase.ct, phase.points.count
     )
     H = lagrangian_hessian_columns(phase.dynamics, phase.layout, phase.points, states, lam, m)
     W = H + J.T @ sp.diags(z / s) @ J + sp.diags(diagonal)
+    W = W + phase.smoothing_weight * _smoothing_hessian(phase.layout)
     n_eq = phase.A.shape[0]
     return sp.bmat([[W, phase.A.T], [phase.A, -1e-12 * sp.identity(n_eq)]], format="csr")
 
@@ -62,8 +79,10 @@ def test_pattern_values_equal_the_sparse_assembly(path, nodes):
     it.z, it.s = z, s
     sigma = z / s
     diagonal = 1e-3 * phase.inv_scale2
+    assert phase.smoothing_weight > 0  # the default setting: its term is in the matrix
+    linear = np.concatenate([sigma[phase.n_act :], phase.sigma_smoothing])
     values = phase.newton.values(
-        phase._blocks(it, torque_gradients(lin), states, m, sigma), sigma[phase.n_act :], diagonal
+        phase._blocks(it, torque_gradients(lin), states, m, sigma), linear, diagonal
     )
     mine = phase.newton.matrix(values).toarray()
     reference = _reference_matrix(phase, J, states, m, z, s, diagonal).toarray()
@@ -71,6 +90,28 @@ def test_pattern_values_equal_the_sparse_assembly(path, nodes):
     assert np.max(np.abs(mine - reference)) <= 1e-12 * scale
     # the pattern holds every entry of the reference (nothing dropped, nothing invented)
     assert np.all((reference != 0) <= (phase.newton.matrix(np.ones_like(values)).toarray() != 0))
+
+
+@pytest.mark.parametrize("path, nodes", TASKS)
+def test_smoothing_term_alone_is_its_hessian(path, nodes):
+    """With no other term (zero blocks, linear rows' sigma and diagonal), the pattern's
+    matrix is ``w max(1, m) / S_a^2 Delta^T Delta`` and zero elsewhere (1e-12 of ``w``): the
+    term is too small beside the others for the full comparison to see it."""
+    phase = _phase_at_random_duals(path, nodes)[0]
+    C, L = phase.points.count, 3 * phase.layout.n + 1
+    N = phase.layout.size
+    linear = np.concatenate([np.zeros(phase.G_lin.shape[0]), phase.sigma_smoothing])
+    values = phase.newton.values(np.zeros((C, L, L)), linear, np.zeros(N))
+    matrix = phase.newton.matrix(values).toarray()
+    w = phase.smoothing_weight
+    reference = np.zeros_like(matrix)
+    reference[:N, :N] = w * _smoothing_hessian(phase.layout).toarray()
+    reference[N:, N:] = -1e-12 * np.eye(matrix.shape[0] - N)  # the equations' own entry
+    reference[:N, N:] = phase.A.T.toarray()
+    reference[N:, :N] = phase.A.toarray()
+    assert w > 0
+    assert np.max(np.abs(matrix[:N, :N] - reference[:N, :N])) <= 1e-12 * w
+    assert np.array_equal(matrix[N:, :N], reference[N:, :N])
 
 
 @pytest.mark.parametrize("path, nodes", TASKS)
