@@ -430,9 +430,14 @@ def test_restoration_creeps_on_its_last_lps(violations, accepted, creeps):
 def test_a_creeping_coarse_restoration_hands_over_to_the_requested_grid():
     """UR10 fast transfer (0.75 s, quick form): infeasible on the 26-node grid; its
     restoration crept for 21 LPs at ~0.5 % each before it hands over. IPOPT on the same
-    100-node problem: 0.98622 kg (benchmarks/results/vs_ipopt.md)."""
-    result = loadcap.solve(loadcap.task_from_dict(UR10_FAST_TRANSFER))
-    coarse, requested = result.grids
-    assert coarse["status"] == "infeasible" and coarse["subproblems"] <= 20
-    assert result.status == "converged"
-    assert result.payload_kg == pytest.approx(0.98622, rel=1e-4)
+    100-node problem: 0.98622 kg (benchmarks/results/vs_ipopt.md): reached to 1e-4 by the
+    exact solve (``interior_smoothing = 0``), and within 0.1 % below by the default one
+    (measured 0.98580 kg: the smoothing term's price)."""
+    task = loadcap.task_from_dict(UR10_FAST_TRANSFER)
+    for smoothing, low, high in ((0.0, 0.98612, 0.98632), (None, 0.98523, 0.98632)):
+        changes = {} if smoothing is None else {"interior_smoothing": smoothing}
+        result = loadcap.solve(task.with_settings(**changes))
+        coarse, requested = result.grids
+        assert coarse["status"] == "infeasible" and coarse["subproblems"] <= 20
+        assert result.status == "converged"
+        assert low <= result.payload_kg <= high, (smoothing, result.payload_kg)
