@@ -250,8 +250,6 @@ class InteriorPoint:
         self.stencil = extended_stencil(layout, points)
         # the smoothing term's rows join the linear rows in the matrix, at a fixed weight
         self.differences = acceleration_differences(layout)
-        a_scale = self.scales[2]
-        self.smoothing_weight = self.smoothing * max(1.0, payload_kg) / a_scale**2
         self.newton = NewtonPattern(
             layout,
             points,
@@ -260,10 +258,11 @@ class InteriorPoint:
             time_order(layout.nodes, layout.n, self.A),
             stencil=self.stencil,
         )
-        self.sigma_smoothing = np.full(self.differences.shape[0], self.smoothing_weight)
         self.grad_f = np.zeros(N)
         self.grad_f[0] = -1.0
         q_scale, v_scale, a_scale, m_scale = self.scales
+        self.smoothing_weight = self.smoothing * max(1.0, payload_kg) / a_scale**2
+        self.sigma_smoothing = np.full(self.differences.shape[0], self.smoothing_weight)
         K, n = layout.nodes, layout.n
         self.inv_scale2 = np.concatenate(
             [
