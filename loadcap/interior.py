@@ -69,7 +69,7 @@ from .newton_matrix import (
     extended_stencil,
     lagrangian_blocks,
 )
-from .trajectory import CheckPoints, Trajectory
+from .trajectory import CheckPoints, Trajectory, integrate
 
 #: shift of every actuator limit (limit use) that makes the LP's iterate strictly interior;
 #: below the loop's violation tolerance (1e-6), so that the last trajectory carries its
@@ -171,7 +171,9 @@ class InteriorPoint:
     scales : (S_q, S_v, S_a, S_m)
         The loop's trust scales (rad, rad/s, rad/s^2, kg): ``D`` of the regularisation.
     smoothing : float, dimensionless
-        ``w`` of the module docstring (the ``interior_smoothing`` setting; 0: off).
+        ``w`` of the module docstring (the ``interior_smoothing`` setting; 0: off).  Applied
+        only under a scheme that leaves the ringing below free (:func:`ringing_is_free`:
+        the trapezoid, not explicit Euler, whose answers it would only bias).
 
     Notes
     -----
@@ -261,7 +263,8 @@ class InteriorPoint:
         self.grad_f = np.zeros(N)
         self.grad_f[0] = -1.0
         q_scale, v_scale, a_scale, m_scale = self.scales
-        self.smoothing_weight = self.smoothing * max(1.0, payload_kg) / a_scale**2
+        free = ringing_is_free(self.scheme, layout.nodes)  # else no ringing to hold back
+        self.smoothing_weight = self.smoothing * max(1.0, payload_kg) / a_scale**2 * free
         self.sigma_smoothing = np.full(self.differences.shape[0], self.smoothing_weight)
         K, n = layout.nodes, layout.n
         self.inv_scale2 = np.concatenate(
@@ -621,6 +624,15 @@ class InteriorPoint:
         d_new = d + e
         s_new, s_true_new = self._trial(d_new, s + ds)
         return self._measures(it, d_new, s_new, s_true_new), d_new, s_new, s_true_new
+
+
+def ringing_is_free(scheme, nodes: int) -> bool:
+    """Whether accelerations alternating from node to node leave every node's position and
+    rate unchanged under ``scheme`` (the trapezoid: yes; explicit Euler: no), i.e. whether
+    the smoothing term has a mode to hold back."""
+    ringing = (-1.0) ** np.arange(int(nodes))[:, None]
+    q, v = integrate(ringing, np.zeros(1), np.zeros(1), 1.0, scheme)
+    return bool(max(np.max(np.abs(q)), np.max(np.abs(v))) <= 1e-12)
 
 
 def acceleration_differences(layout) -> sp.csr_matrix:

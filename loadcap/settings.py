@@ -95,6 +95,7 @@ class SolverSettings:
         7-DOF transfers 69 -> 45 (UR5), 80 (out of steps) -> 49 (xArm7), and no refinement
         where two were needed (Panda lift), at 0.01-0.3 % of the payload (the ringing the
         exact optimum of the transcription rides); 0 solves the transcription exactly, slower.
+        Applied under the trapezoid only (explicit Euler has no such mode).
     interior_trigger : float, dimensionless
         The phase starts after an accepted LP that gained less than this fraction of the
         payload (or at LP stationarity), once at least three LPs of the payload phase were

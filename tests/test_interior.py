@@ -250,7 +250,7 @@ def test_the_smoothing_term_sees_the_trapezoids_ringing_mode():
     integration) and the midpoints' accelerations too, so only the node torques and the
     midpoints' rates see them; ``acceleration_differences`` gives that mode ``2 c`` per
     joint and interval, and a constant acceleration 0."""
-    from loadcap.interior import acceleration_differences
+    from loadcap.interior import acceleration_differences, ringing_is_free
     from loadcap.trajectory import integrate
 
     K, n, h = 11, 2, 0.1
@@ -267,6 +267,22 @@ def test_the_smoothing_term_sees_the_trapezoids_ringing_mode():
     assert np.allclose(np.abs(changes), 2 * np.abs(c), rtol=0, atol=1e-15)
     x[a] = np.tile(c, K)
     assert np.max(np.abs(acceleration_differences(layout) @ x)) == 0.0
+    # explicit Euler has no such mode (v_{k+1} = v_k + h a_k): there the term is off
+    assert ringing_is_free("trapezoid", K) and not ringing_is_free("euler", K)
+
+
+def test_the_smoothing_term_is_on_under_the_trapezoid_only():
+    """The phase's smoothing weight is ``w max(1, m) / S_a^2`` under the trapezoid and 0
+    under explicit Euler, the same setting."""
+    weights = {}
+    for scheme in ("trapezoid", "euler"):
+        task, ilp, traj, current = _lp_start("robots/yang3dof.toml", 12, 2, scheme=scheme)
+        phase = _new_phase(task, ilp, traj)
+        phase._setup(traj, current.payload_kg, exact_rhs=False)
+        expected = task.settings.interior_smoothing * max(1.0, current.payload_kg)
+        weights[scheme] = (phase.smoothing_weight, expected / ilp.scales[2] ** 2)
+    assert weights["trapezoid"][0] == pytest.approx(weights["trapezoid"][1], rel=1e-12)
+    assert weights["trapezoid"][0] > 0 and weights["euler"][0] == 0.0
 
 
 @pytest.mark.parametrize("bad", [-1e-9, float("nan"), float("inf"), "1e-8", True])
