@@ -122,6 +122,14 @@ KAPPA_SIGMA = 1e10
 #: the phase asks whether its trajectory carries the payload bound (``carries_bound``, a
 #: closed-form evaluation) once its own payload is within this fraction of the bound
 BOUND_GATE = 1e-3
+#: while ``mu`` is above this (relative to the payload scale) the Hessian's position sweep
+#: takes forward differences (:func:`~loadcap.dynamics.second_order.lagrangian_hessian`:
+#: ``n + 1`` RNEA-derivative calls a check point instead of ``2 n``, ~1e-7 of the block's
+#: scale instead of ~1e-10): a barrier stage there is solved to ``KKT_FACTOR mu`` relative,
+#: at least 1e-6, far above that error.  Measured (classic UR5, Panda, xArm7 transfers, the
+#: seed task): the same Newton steps, payloads equal to 1e-10 kg; the UR5's 100-node phase
+#: 3.3-3.6 -> 2.5-2.8 s
+FORWARD_HESSIAN_MU = 1e-7
 #: sufficient decrease of the barrier objective (Armijo)
 ARMIJO = 1e-4
 #: the filter's margins (IPOPT's gamma_theta = gamma_phi)
@@ -502,7 +510,8 @@ class InteriorPoint:
         C = self.points.count
         lam = torque_multipliers(it.z[: self.n_act], np.arange(self.n_act), self.n_act, self.ct, C)
         q, v, a = states
-        H = lagrangian_hessian(self.dynamics, q, v, a, lam, m)
+        forward = it.mu > FORWARD_HESSIAN_MU * it.scale_m  # see FORWARD_HESSIAN_MU
+        H = lagrangian_hessian(self.dynamics, q, v, a, lam, m, forward=forward)
         Hm = payload_gradient(self.dynamics, q, v, a, lam)
         sigma_act = sigma[: self.n_act].reshape(C, *self.ct.shape)
         return lagrangian_blocks(H, Hm) + actuator_blocks(U, sigma_act, self.ct, self.cv)

@@ -27,6 +27,7 @@ Tolerances, relative to the largest entry of the reference (scale ``S``)
 * q-q vs second differences of ``lam . rnea``: 1e-5 S (truncation h^2, rounding
   eps |L| / h^2; measured <= 2e-7).
 * stencil_hessian vs second differences of the sum (step 1e-3): 1e-5 S (measured 3e-7).
+* the forward-difference sweep (``forward=True``) vs the fourth-order reference: 1e-6 S.
 """
 
 from __future__ import annotations
@@ -129,6 +130,28 @@ def test_hessian_blocks_against_differences_of_the_first_derivatives(robot, rng)
             assert err <= tol * scale, f"{name}: error {err / scale:.1e} of the scale"
         # tau is affine in a: the a-a block is zero, exactly
         assert not H[c, 2 * n :, 2 * n :].any()
+
+
+def test_forward_difference_hessian_against_the_same_reference(robot, rng):
+    """``forward=True`` (the interior-point phase's sweep while mu is large): every block
+    against the fourth-order reference within 1e-6 of its scale (measured ~1e-7), and the
+    blocks that do not come from the position sweep (a-a) as exact as the central ones."""
+    dynamics = PinocchioDynamics(robot, PAYLOAD)
+    n = robot.nv
+    q, v, a, lam = states(robot, rng)
+    H = lagrangian_hessian(dynamics, q, v, a, lam, MASS, forward=True)
+    central = lagrangian_hessian(dynamics, q, v, a, lam, MASS)
+    assert H.shape == central.shape
+    worst = 0.0
+    for c in range(STATES):
+        x = np.concatenate([q[c], v[c], a[c]])
+        ref = jacobian_4th(lambda y, c=c: gradient(dynamics, y, lam[c], MASS), x)
+        scale = np.abs(ref).max()
+        np.testing.assert_allclose(H[c], H[c].T, rtol=0, atol=1e-14 * scale)
+        worst = max(worst, np.abs(H[c] - ref).max() / scale)
+        assert not H[c, 2 * n :, 2 * n :].any()
+    assert worst <= 1e-6, f"forward differences: error {worst:.1e} of the scale"
+    assert np.abs(H - central).max() > 0  # a different sweep, not the central one again
 
 
 def test_q_a_block_is_the_derivative_of_mass_matrix_times_lambda(robot, rng):

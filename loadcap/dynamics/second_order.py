@@ -69,6 +69,10 @@ if TYPE_CHECKING:  # transcription imports the dynamics: no import at run time
 #: Truncation ``h^2 / 6 |d^3 L|`` and rounding ``eps |dL| / h`` balance near
 #: ``eps^(1/3) ~ 6e-6``; 1e-5 keeps both near 1e-10 of the block's scale.
 Q_STEP = 1e-5
+#: Step of the forward differences (``forward=True``), rad (m): truncation ``h / 2 |d^3 L|``
+#: and rounding ``2 eps |dL| / h`` leave ~1e-7 of the block's scale at 1e-7 (measured on a
+#: UR5: tests/test_second_order.py), against ~1e-10 for the central ones.
+FORWARD_STEP = 1e-7
 
 
 def _states(dynamics: PinocchioDynamics, q, v, a, lam=None):
@@ -112,6 +116,7 @@ def lagrangian_hessian(
     a: np.ndarray,
     lam: np.ndarray,
     payload_kg: float,
+    forward: bool = False,
 ) -> np.ndarray:
     """Hessian of ``lam_c . tau(q_c, v_c, a_c; m)`` in the state, per check point.
 
@@ -125,6 +130,9 @@ def lagrangian_hessian(
         Multipliers of the torques, per N m (N) of joint torque (force).
     payload_kg : float
         Payload mass, kg: the loaded model, as in :meth:`PinocchioDynamics.linearise`.
+    forward : bool
+        The position derivatives by forward differences (``n + 1`` RNEA-derivative calls a
+        check point instead of ``2 n``; ~1e-7 of the block's scale instead of ~1e-10).
 
     Returns
     -------
@@ -136,7 +144,8 @@ def lagrangian_hessian(
     q, v, a, lam = _states(dynamics, q, v, a, lam)
     C, n = q.shape
     model = dynamics.loaded_model(float(payload_kg))
-    derivatives = _position_sweep(model, dynamics.robot, q, v, a)  # [c, i, (D_q, D_v, M)]
+    sweep = _forward_sweep if forward else _position_sweep
+    derivatives = sweep(model, dynamics.robot, q, v, a)  # [c, i, (D_q, D_v, M)]
     # P[c, i, j] = d (M lam)_j / dq_i, and the rest of each block, contracted with lam
     h_qq = np.einsum("cr,cirj->cij", lam, derivatives[:, :, 0])
     h_qv = np.einsum("cr,cirj->cij", lam, derivatives[:, :, 1])
@@ -180,6 +189,24 @@ def _position_sweep(model: pin.Model, robot, q, v, a) -> np.ndarray:
             out[k] = rnea_derivatives(model, data, cfg[k], vc, ac)
     raw[:, :, 2] = symmetric_from_upper(raw[:, :, 2])
     return (raw[:, :n] - raw[:, n:]) / (2 * Q_STEP)
+
+
+def _forward_sweep(model: pin.Model, robot, q, v, a) -> np.ndarray:
+    """:func:`_position_sweep` by forward differences: ``[c, i, k] = (X_k(theta_c + h e_i)
+    - X_k(theta_c)) / h``, ``h =`` :data:`FORWARD_STEP`; ``n + 1`` calls a check point."""
+    C, n = q.shape
+    offsets = FORWARD_STEP * np.concatenate([np.eye(n), np.zeros((1, n))])  # +h e_i, base
+    theta = (q[:, None, :] + offsets[None]).reshape(-1, n)
+    configs = robot.configurations(theta).reshape(C, n + 1, -1)
+    data = model.createData()
+    rnea_derivatives = pin.computeRNEADerivatives
+    raw = np.empty((C, n + 1, 3, n, n))
+    for c in range(C):
+        vc, ac, out, cfg = v[c], a[c], raw[c], configs[c]
+        for k in range(n + 1):
+            out[k] = rnea_derivatives(model, data, cfg[k], vc, ac)
+    raw[:, :, 2] = symmetric_from_upper(raw[:, :, 2])
+    return (raw[:, :n] - raw[:, n:]) / FORWARD_STEP
 
 
 def payload_gradient(
