@@ -77,6 +77,7 @@ def test_pattern_values_equal_the_sparse_assembly(path, nodes):
 
     it = Iterate()
     it.z, it.s = z, s
+    it.mu, it.scale_m = 0.0, 1.0  # mu at 0: the central-difference Hessian, as the reference
     sigma = z / s
     diagonal = 1e-3 * phase.inv_scale2
     assert phase.smoothing_weight > 0  # the default setting: its term is in the matrix
