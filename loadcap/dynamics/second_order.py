@@ -176,37 +176,38 @@ def _position_sweep(model: pin.Model, robot, q, v, a) -> np.ndarray:
         ``X = (dtau/dq, dtau/dv, M)`` from ``computeRNEADerivatives`` at ``(v_c, a_c)``,
         ``h =`` :data:`Q_STEP`; ``M`` symmetrised.  ``2 n`` calls a check point.
     """
-    C, n = q.shape
+    n = q.shape[1]
     offsets = Q_STEP * np.concatenate([np.eye(n), -np.eye(n)])  # (2n, n): +h e_i, -h e_i
-    theta = (q[:, None, :] + offsets[None]).reshape(-1, n)
-    configs = robot.configurations(theta).reshape(C, 2 * n, -1)
-    data = model.createData()
-    rnea_derivatives = pin.computeRNEADerivatives
-    raw = np.empty((C, 2 * n, 3, n, n))
-    for c in range(C):
-        vc, ac, out, cfg = v[c], a[c], raw[c], configs[c]
-        for k in range(2 * n):
-            out[k] = rnea_derivatives(model, data, cfg[k], vc, ac)
-    raw[:, :, 2] = symmetric_from_upper(raw[:, :, 2])
+    raw = _derivatives_at(model, robot, q, v, a, offsets)
     return (raw[:, :n] - raw[:, n:]) / (2 * Q_STEP)
 
 
 def _forward_sweep(model: pin.Model, robot, q, v, a) -> np.ndarray:
     """:func:`_position_sweep` by forward differences: ``[c, i, k] = (X_k(theta_c + h e_i)
     - X_k(theta_c)) / h``, ``h =`` :data:`FORWARD_STEP`; ``n + 1`` calls a check point."""
-    C, n = q.shape
+    n = q.shape[1]
     offsets = FORWARD_STEP * np.concatenate([np.eye(n), np.zeros((1, n))])  # +h e_i, base
+    raw = _derivatives_at(model, robot, q, v, a, offsets)
+    return (raw[:, :n] - raw[:, n:]) / FORWARD_STEP
+
+
+def _derivatives_at(model: pin.Model, robot, q, v, a, offsets) -> np.ndarray:
+    """``(D_q, D_v, M)`` from ``computeRNEADerivatives`` at each check point's joint
+    coordinates moved by each row of ``offsets`` ``(k, n)``, at its ``(v_c, a_c)``:
+    ``(C, k, 3, n, n)``, ``M`` symmetrised."""
+    C, n = q.shape
+    k_count = offsets.shape[0]
     theta = (q[:, None, :] + offsets[None]).reshape(-1, n)
-    configs = robot.configurations(theta).reshape(C, n + 1, -1)
+    configs = robot.configurations(theta).reshape(C, k_count, -1)
     data = model.createData()
     rnea_derivatives = pin.computeRNEADerivatives
-    raw = np.empty((C, n + 1, 3, n, n))
+    raw = np.empty((C, k_count, 3, n, n))
     for c in range(C):
         vc, ac, out, cfg = v[c], a[c], raw[c], configs[c]
-        for k in range(n + 1):
+        for k in range(k_count):
             out[k] = rnea_derivatives(model, data, cfg[k], vc, ac)
     raw[:, :, 2] = symmetric_from_upper(raw[:, :, 2])
-    return (raw[:, :n] - raw[:, n:]) / FORWARD_STEP
+    return raw
 
 
 def payload_gradient(
