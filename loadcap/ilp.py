@@ -89,6 +89,10 @@ RESTORE_WINDOW = 3
 RESTORE_CREEP = 0.05
 #: an iterate within this relative distance of the holding bound carries it
 HOLDING_BOUND_RTOL = 1e-9
+INTERIOR_CONVERGED = (
+    "converged: the interior-point phase met the KKT conditions of the transcribed problem "
+    "and every limit holds at the check points"
+)
 AT_HOLDING_BOUND = (
     "converged: the trajectory carries the most the arm can hold at rest at a held end (no "
     "trajectory carries more) and every limit holds at the check points"
@@ -313,13 +317,13 @@ class PayloadILP:
         self.coarse = False
         #: the start is the coarser grid's answer interpolated (the continuation's next grid;
         #: or a blend at least continuation.WARM_WEIGHT of it):
-        #: its active set is known, so the interior-point phase starts after the first LP of
-        #: the payload phase, accepted or not (its duals centre the phase).  Measured (session
-        #: 5): the seed task's 100-node grid spent 4 rejected LPs (1.65 s, the trust radius
-        #: shrinking from its initial 0.5) and the classic Panda transfer 6 accepted LPs
-        #: (5.8 s, 30.2 -> 31.5 kg) before the phase.  Not after check points were added
-        #: (a refinement): there the LPs finish in 2-3 steps, the phase (from mu0 again)
-        #: took 30-80 (classic xArm7: 17 -> 45 s in the phases)
+        #: its active set is known, so the interior-point phase starts at once when the start
+        #: holds its limits (:meth:`_starts_by_interior`), else after the first LP of the
+        #: payload phase, accepted or not.  Measured (session 5): the seed task's 100-node
+        #: grid spent 4 rejected LPs (1.65 s, the trust radius shrinking from its initial 0.5)
+        #: and the classic Panda transfer 6 accepted LPs (5.8 s, 30.2 -> 31.5 kg) before the
+        #: phase.  Not after check points were added (a refinement): there the LPs finish in
+        #: 2-3 steps, the phase (from mu0 again) took 30-80 (classic xArm7: 17 -> 45 s)
         self.warm = False
         self._points: CheckPoints | None = None
         #: rows of the ends where the payload is held at rest (none in the classic form)
@@ -434,9 +438,14 @@ class PayloadILP:
         status, message = Status.MAX_ITERATIONS.value, ""
         if loop.phase == "restore" and self._restores_by_interior(loop, stop_when_feasible):
             self._interior_phase(loop, None, s.time_limit_s, infeasible_start=True)
+        elif self._starts_by_interior(loop, stop_when_feasible):
+            self._interior_phase(loop, None, s.time_limit_s)
+            loop.next_interior = 1  # not converged: again after the first LP
         if not stop_when_feasible and self._at_holding_bound(loop.current):
             # nothing can carry more: no subproblem to solve
             return self._finish(loop, "converged", AT_HOLDING_BOUND, False, start_clock)
+        if not stop_when_feasible and self._interior_converged(loop):
+            return self._finish(loop, "converged", INTERIOR_CONVERGED, False, start_clock)
         try:
             for iteration in range(1, s.max_iterations + 1):
                 if stop_when_feasible and loop.phase == "payload":
@@ -705,6 +714,33 @@ class PayloadILP:
         slow = loop.payload_lps >= INTERIOR_AFTER_LPS
         return loop.payload_lps >= 3 and (small or step.stationary or slow)
 
+    def _interior_converged(self, loop: _Loop) -> bool:
+        """The interior-point phase converged and its answer, the current iterate, holds
+        every limit at the check points (in the payload phase)."""
+        return (
+            loop.phase == "payload"
+            and loop.interior == "converged"
+            and loop.current.carried.feasible
+        )
+
+    def _starts_by_interior(self, loop: _Loop, stop_when_feasible: bool) -> bool:
+        """Whether a warm start (:attr:`warm`: the coarser grid's answer interpolated) that
+        holds its limits goes to the interior-point phase before any LP.
+
+        Its active set is known; the first LP (0.5-0.8 s on a 6- or 7-DOF arm at 100 nodes)
+        only centred the phase with its duals.  Measured (the classic UR5, Panda, Panda lift
+        and xArm7 transfers of benchmarks/vs_ipopt.py, a Z1 outside robots/): one LP fewer
+        and the same or fewer Newton steps (xArm7 49 -> 43, Panda lift 42 -> 35, Z1 54 ->
+        46), payloads the same or higher (Panda 32.0482 -> 32.0494 kg, Panda lift 17.1515
+        -> 17.1561).  Session 7 had tried it without the smoothing term: mixed (Panda 52 ->
+        58 steps)."""
+        return (
+            self.warm
+            and not stop_when_feasible
+            and loop.phase == "payload"
+            and self._interior_available()
+        )
+
     def _restores_by_interior(self, loop: _Loop, stop_when_feasible: bool) -> bool:
         """Whether a start that exceeds its limits by a little (a warm start on a grid with
         more check points, or interpolated from a coarse grid) goes to the interior-point
@@ -810,11 +846,8 @@ class PayloadILP:
             if loop.damping_factor < 1e-3 * s.step_damping:
                 loop.damping_factor = 0.0
             return None
-        if payload_phase and loop.interior == "converged" and loop.current.carried.feasible:
-            return "converged", (
-                "converged: the interior-point phase met the KKT conditions of the transcribed "
-                "problem and every limit holds at the check points"
-            )
+        if self._interior_converged(loop):
+            return "converged", INTERIOR_CONVERGED
         if payload_phase and self._at_holding_bound(loop.current):
             return "converged", AT_HOLDING_BOUND
         small_step = step.accepted and step.scaled <= s.step_tolerance

@@ -182,17 +182,22 @@ def test_the_grids_are_reported(seed_pair):
 
 
 
-def test_a_warm_grid_goes_to_the_interior_phase_after_its_first_lp(seed_pair):
-    """The requested grid starts from the coarse answer interpolated (its active set known):
-    one LP (its duals centre the phase), then the interior-point phase, which converges; the
-    payload is the direct solve's (the other test) and above the coarse grid's."""
+def test_a_warm_grid_opens_with_the_interior_phase(seed_pair):
+    """The requested grid starts from the coarse answer interpolated (its active set known,
+    its limits held): the interior-point phase at once, no LP, and it converges (the grid's
+    only subproblem); the payload is the direct solve's (the other test) and above the coarse
+    grid's."""
     continued, direct = seed_pair
     fine = [h for h in continued.history if h["nodes"] == 100]
-    assert [h["phase"] for h in fine[:2]] == ["payload", "interior"], fine
-    assert fine[1]["accepted"] and "converged" in fine[1]["lp_status"]
+    assert [h["phase"] for h in fine] == ["interior"], fine
+    assert fine[0]["accepted"] and "converged" in fine[0]["lp_status"]
+    assert [g["subproblems"] for g in continued.grids][-1] == 1
+    coarse = [h for h in continued.history if h["nodes"] == 26]
+    assert fine[0]["payload_kg"] > max(h["payload_kg"] for h in coarse)
     # the direct solve starts cold: three accepted LPs at least before its phase
     first = next(k for k, h in enumerate(direct.history) if h["phase"] == "interior")
     assert sum(h["accepted"] for h in direct.history[:first]) >= 3
+
 
 def test_the_iteration_limit_is_shared_by_the_grids(seed_task):
     result = loadcap.solve(seed_task, max_iterations=4, second_order=False)
