@@ -848,6 +848,16 @@ class PayloadILP:
             return None
         if self._interior_converged(loop):
             return "converged", INTERIOR_CONVERGED
+        if self.coarse and payload_phase and loop.interior_runs and loop.current.carried.feasible:
+            # a coarse grid's answer only starts the next grid: once its interior-point phase
+            # has run, converged or not, the finer grid is better placed to go on (measured:
+            # the classic Talos arm and Z1 transfers outside robots/, whose coarse phases ran
+            # out of steps, 29 -> 19 and 22 -> 18 subproblems, 33 -> 24 s and 21 -> 16 s, the
+            # same payloads; no benchmark row's path moved)
+            return "converged", (
+                f"coarse grid: its interior-point phase ended ({loop.interior}) and its "
+                "iterate holds every limit; the answer starts the next grid"
+            )
         if payload_phase and self._at_holding_bound(loop.current):
             return "converged", AT_HOLDING_BOUND
         small_step = step.accepted and step.scaled <= s.step_tolerance
