@@ -372,7 +372,7 @@ class InteriorPoint:
             if time.perf_counter() - clock > time_limit_s:
                 ending = "out of time"
                 break
-            J, _, states, m = self.jacobian(it.d)
+            J, lin, states, m = self.jacobian(it.d)
             if self._at_bound(it, m, payload_bound_kg, carries_bound):
                 ending = "at the bound"
                 break
@@ -385,7 +385,7 @@ class InteriorPoint:
             if solved:
                 it.mu = max(floor, MU_FACTOR * it.mu)
                 it.filter = []  # a new barrier problem: IPOPT resets the filter
-            if not self._step(it, J, states, m):
+            if not self._step(it, J, states, m, lin):
                 ending = "singular" if it.alpha is None else "no acceptable step"
                 break
             record.update(
@@ -471,14 +471,14 @@ class InteriorPoint:
             excess if excess > PRIMAL_TOL else 0.0,
         )
 
-    def _step(self, it: _Iterate, J, states, m: float) -> bool:
+    def _step(self, it: _Iterate, J, states, m: float, lin) -> bool:
         """One Newton step on the barrier problem from ``it`` (updated in place; ``J``,
-        ``states``, ``m``: the rows' Jacobian (a RowJacobian), the check-point states and
-        the payload there); False when no step was taken."""
+        ``states``, ``m``, ``lin``: the rows' Jacobian (a RowJacobian), the check-point
+        states, the payload and the linearisation there); False when no step was taken."""
         sigma = it.z / it.s
         c = it.s - it.s_true
         values = self.newton.values(
-            self._blocks(it, J.U, states, m, sigma),
+            self._blocks(it, J.U, states, m, sigma, lin),
             np.concatenate([sigma[self.n_act :], self.sigma_smoothing]),
             self._proximal_weights(it),
         )
@@ -504,14 +504,15 @@ class InteriorPoint:
         it.y = y_new
         return True
 
-    def _blocks(self, it: _Iterate, U, states, m: float, sigma: np.ndarray) -> np.ndarray:
+    def _blocks(self, it: _Iterate, U, states, m: float, sigma: np.ndarray, lin) -> np.ndarray:
         """Per check point blocks ``(C, L, L)`` of ``H_L + J_act^T Sigma J_act`` in the
-        extended state (:mod:`loadcap.newton_matrix`; ``U``: the torques' gradients there)."""
+        extended state (:mod:`loadcap.newton_matrix`; ``U``: the torques' gradients there,
+        ``lin``: the linearisation there, the forward sweep's base point)."""
         C = self.points.count
         lam = torque_multipliers(it.z[: self.n_act], np.arange(self.n_act), self.n_act, self.ct, C)
         q, v, a = states
         forward = it.mu > FORWARD_HESSIAN_MU * it.scale_m  # see FORWARD_HESSIAN_MU
-        H = lagrangian_hessian(self.dynamics, q, v, a, lam, m, forward=forward)
+        H = lagrangian_hessian(self.dynamics, q, v, a, lam, m, forward=forward, at=lin)
         Hm = payload_gradient(self.dynamics, q, v, a, lam)
         sigma_act = sigma[: self.n_act].reshape(C, *self.ct.shape)
         return lagrangian_blocks(H, Hm) + actuator_blocks(U, sigma_act, self.ct, self.cv)

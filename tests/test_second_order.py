@@ -154,6 +154,23 @@ def test_forward_difference_hessian_against_the_same_reference(robot, rng):
     assert np.abs(H - central).max() > 0  # a different sweep, not the central one again
 
 
+def test_forward_sweep_from_the_callers_linearisation_is_the_same(robot, rng):
+    """``at=`` (the linearisation at the same states and payload, as the interior-point
+    phase has it) is the forward sweep's base point instead of a call of its own: the same
+    Hessian, to 1e-12 of its scale (the same Pinocchio calls on the same model)."""
+    dynamics = PinocchioDynamics(robot, PAYLOAD)
+    q, v, a, lam = states(robot, rng)
+    own = lagrangian_hessian(dynamics, q, v, a, lam, MASS, forward=True)
+    lin = dynamics.linearise(q, v, a, MASS)
+    given = lagrangian_hessian(dynamics, q, v, a, lam, MASS, forward=True, at=lin)
+    scale = np.abs(own).max()
+    assert np.abs(given - own).max() <= 1e-12 * scale
+    # a linearisation elsewhere is a different base point: the result moves (not ignored)
+    far = dynamics.linearise(q + 0.1, v, a, MASS)
+    moved = lagrangian_hessian(dynamics, q, v, a, lam, MASS, forward=True, at=far)
+    assert np.abs(moved - own).max() > 1e-3 * scale
+
+
 def test_q_a_block_is_the_derivative_of_mass_matrix_times_lambda(robot, rng):
     dynamics = PinocchioDynamics(robot, PAYLOAD)
     n = robot.nv

@@ -136,6 +136,14 @@ class PinocchioDynamics:
         self._phi_unit = self._unit_in_joint.toDynamicParameters()
         # the regressor's columns 10 (j - 1) .. 10 j hold body j's parameters
         self._cols = slice(10 * (self._joint - 1), 10 * self._joint)
+        #: the arm's kinematics with one kilogram of payload as its only mass (no armature):
+        #: RNEA is linear in the inertias, so its RNEA is exactly the torque per kilogram
+        #: ``w`` and its RNEA derivatives are ``dw/dx``
+        self.unit_model = pin.Model(self._model)
+        self.unit_model.armature[:] = 0.0
+        for j in range(len(self.unit_model.inertias)):
+            self.unit_model.inertias[j] = pin.Inertia.Zero()
+        self.unit_model.inertias[self._joint] = self._unit_in_joint
         self._model_m = pin.Model(self._model)
         self._data_m = self._model_m.createData()
         self._base_inertia = self._model.inertias[self._joint].copy()
@@ -263,6 +271,13 @@ class PinocchioDynamics:
             tau += self.armature * a
             da += np.diag(self.armature)
         return Linearisation(tau=tau, dtau_dq=dq, dtau_dv=dv, dtau_da=da, w=w)
+
+    def rnea_derivatives_of(self, lin: Linearisation) -> np.ndarray:
+        """``(D_q, D_v, M)`` ``(K, 3, n, n)`` of ``lin`` as ``computeRNEADerivatives`` of the
+        loaded model gives them (``M`` symmetrised): without the armature this class adds
+        itself where Pinocchio's RNEA does not count it."""
+        da = lin.dtau_da if self._rnea_armature else lin.dtau_da - np.diag(self.armature)
+        return np.stack([lin.dtau_dq, lin.dtau_dv, da], axis=1)
 
     # ---------------------------------------------------------------- other quantities
     def forward_dynamics(self, q, v, tau, payload_kg: float = 0.0) -> np.ndarray:

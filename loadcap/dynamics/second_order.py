@@ -47,7 +47,10 @@ Cost per check point: ``2 n`` calls of ``computeRNEADerivatives`` (the earlier d
 sweep), the contractions done for all check points at once; :func:`payload_gradient`
 needs one.  Measured on 144 random check points (one run, a shared 2-core machine): UR5
 74 -> 27 ms, Panda with fingers locked 92 -> 47 ms, Kinova 93 -> 25 ms a Hessian, the
-blocks agreeing with the earlier design to 2e-11 of the largest entry.
+blocks agreeing with the earlier design to 2e-11 of the largest entry.  The forward
+differences (``forward=True``) take ``n + 1``, or ``n`` when the caller passes the
+linearisation it has at the same states (``at=``, the interior-point phase's: its derivatives
+are the base point, bit-identical).
 """
 
 from __future__ import annotations
@@ -60,7 +63,7 @@ import scipy.sparse as sp
 
 from ..errors import InputError
 from ..trajectory import CheckPoints
-from .pinocchio_ import PinocchioDynamics, _as_nodes, symmetric_from_upper
+from .pinocchio_ import Linearisation, PinocchioDynamics, _as_nodes, symmetric_from_upper
 
 if TYPE_CHECKING:  # transcription imports the dynamics: no import at run time
     from ..transcription import Layout
@@ -92,23 +95,6 @@ def _states(dynamics: PinocchioDynamics, q, v, a, lam=None):
     return arrays
 
 
-def unit_payload_model(dynamics: PinocchioDynamics) -> pin.Model:
-    """The arm's kinematics with one kilogram of payload as its only mass.
-
-    RNEA is linear in the bodies' inertias, so the RNEA of this model is exactly the torque
-    per kilogram ``w(q, v, a)`` (gravity included) and its RNEA derivatives are ``dw/dx``.
-    """
-    robot = dynamics.robot
-    model = pin.Model(robot.model)
-    model.armature[:] = 0.0  # the rotor inertia does not grow with the payload
-    for j in range(len(model.inertias)):
-        model.inertias[j] = pin.Inertia.Zero()
-    model.inertias[robot.payload_joint_id] = robot.payload_placement.act(
-        dynamics.payload.inertia(1.0)
-    )
-    return model
-
-
 def lagrangian_hessian(
     dynamics: PinocchioDynamics,
     q: np.ndarray,
@@ -117,6 +103,7 @@ def lagrangian_hessian(
     lam: np.ndarray,
     payload_kg: float,
     forward: bool = False,
+    at: Linearisation | None = None,
 ) -> np.ndarray:
     """Hessian of ``lam_c . tau(q_c, v_c, a_c; m)`` in the state, per check point.
 
@@ -133,6 +120,9 @@ def lagrangian_hessian(
     forward : bool
         The position derivatives by forward differences (``n + 1`` RNEA-derivative calls a
         check point instead of ``2 n``; ~1e-7 of the block's scale instead of ~1e-10).
+    at : Linearisation, optional
+        ``dynamics.linearise(q, v, a, payload_kg)`` when the caller has it: its derivatives
+        are the forward differences' base point (``n`` calls a check point, not ``n + 1``).
 
     Returns
     -------
@@ -144,8 +134,12 @@ def lagrangian_hessian(
     q, v, a, lam = _states(dynamics, q, v, a, lam)
     C, n = q.shape
     model = dynamics.loaded_model(float(payload_kg))
-    sweep = _forward_sweep if forward else _position_sweep
-    derivatives = sweep(model, dynamics.robot, q, v, a)  # [c, i, (D_q, D_v, M)]
+    if forward:
+        base = None if at is None else dynamics.rnea_derivatives_of(at)
+        derivatives = _forward_sweep(model, dynamics.robot, q, v, a, base)
+    else:
+        derivatives = _position_sweep(model, dynamics.robot, q, v, a)
+    # derivatives[c, i, (D_q, D_v, M)]
     # P[c, i, j] = d (M lam)_j / dq_i, and the rest of each block, contracted with lam
     h_qq = np.einsum("cr,cirj->cij", lam, derivatives[:, :, 0])
     h_qv = np.einsum("cr,cirj->cij", lam, derivatives[:, :, 1])
@@ -182,13 +176,17 @@ def _position_sweep(model: pin.Model, robot, q, v, a) -> np.ndarray:
     return (raw[:, :n] - raw[:, n:]) / (2 * Q_STEP)
 
 
-def _forward_sweep(model: pin.Model, robot, q, v, a) -> np.ndarray:
+def _forward_sweep(model: pin.Model, robot, q, v, a, base=None) -> np.ndarray:
     """:func:`_position_sweep` by forward differences: ``[c, i, k] = (X_k(theta_c + h e_i)
-    - X_k(theta_c)) / h``, ``h =`` :data:`FORWARD_STEP`; ``n + 1`` calls a check point."""
+    - X_k(theta_c)) / h``, ``h =`` :data:`FORWARD_STEP`; ``n + 1`` calls a check point, ``n``
+    when ``base`` ``(C, 3, n, n)`` holds ``X(theta_c)`` (as :func:`_derivatives_at` gives it)."""
     n = q.shape[1]
-    offsets = FORWARD_STEP * np.concatenate([np.eye(n), np.zeros((1, n))])  # +h e_i, base
-    raw = _derivatives_at(model, robot, q, v, a, offsets)
-    return (raw[:, :n] - raw[:, n:]) / FORWARD_STEP
+    if base is None:
+        offsets = FORWARD_STEP * np.concatenate([np.eye(n), np.zeros((1, n))])  # +h e_i, base
+        raw = _derivatives_at(model, robot, q, v, a, offsets)
+        return (raw[:, :n] - raw[:, n:]) / FORWARD_STEP
+    raw = _derivatives_at(model, robot, q, v, a, FORWARD_STEP * np.eye(n))
+    return (raw - base[:, None]) / FORWARD_STEP
 
 
 def _derivatives_at(model: pin.Model, robot, q, v, a, offsets) -> np.ndarray:
@@ -222,7 +220,7 @@ def payload_gradient(
     ``w`` is the torque per kilogram of payload (``tau = tau_robot + m w``), so this is
     ``d^2 L / dm dx`` of ``L = sum_c lam_c . tau_c``, independent of ``m``.  Exact (to
     rounding): the RNEA derivatives of a model whose only mass is one kilogram of payload
-    (:func:`unit_payload_model`).
+    (``PinocchioDynamics.unit_model``).
 
     Parameters
     ----------
@@ -240,7 +238,7 @@ def payload_gradient(
     """
     q, v, a, lam = _states(dynamics, q, v, a, lam)
     C, n = q.shape
-    model = unit_payload_model(dynamics)
+    model = dynamics.unit_model
     data = model.createData()
     configs = dynamics.robot.configurations(q)
     raw = np.empty((C, 3, n, n))  # [c, (dw/dq, dw/dv, dw/da)]
