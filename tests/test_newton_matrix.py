@@ -83,7 +83,7 @@ def test_pattern_values_equal_the_sparse_assembly(path, nodes):
     assert phase.smoothing_weight > 0  # the default setting: its term is in the matrix
     linear = np.concatenate([sigma[phase.n_act :], phase.sigma_smoothing])
     values = phase.newton.values(
-        phase._blocks(it, torque_gradients(lin), states, m, sigma), linear, diagonal
+        phase._blocks(it, torque_gradients(lin), states, m, sigma, lin), linear, diagonal
     )
     mine = phase.newton.matrix(values).toarray()
     reference = _reference_matrix(phase, J, states, m, z, s, diagonal).toarray()
