@@ -199,6 +199,20 @@ def test_a_warm_grid_opens_with_the_interior_phase(seed_pair):
     assert sum(h["accepted"] for h in direct.history[:first]) >= 3
 
 
+def test_a_coarse_grid_ends_after_its_interior_phase_even_unconverged(seed_task):
+    """With too few Newton steps for the coarse grid's phase to converge, the coarse grid
+    still ends right after it (its answer only starts the next grid: no LPs after it), and
+    the requested grid finishes the job: converged and verified, the seed's payload."""
+    result = loadcap.solve(seed_task, interior_steps=4)
+    coarse = [h for h in result.history if h["nodes"] == 26]
+    assert coarse[-1]["phase"] == "interior", coarse[-1]
+    assert "out of steps" in coarse[-1]["lp_status"], coarse[-1]["lp_status"]
+    assert sum(h["phase"] == "interior" for h in coarse) == 1
+    assert result.grids[0]["status"] == "converged"
+    assert result.status == "converged", result.message
+    assert result.payload_kg == pytest.approx(86.47, rel=2e-3)
+
+
 def test_the_iteration_limit_is_shared_by_the_grids(seed_task):
     result = loadcap.solve(seed_task, max_iterations=4, second_order=False)
     assert result.status == "max_iterations", result.message
