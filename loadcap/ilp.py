@@ -442,7 +442,7 @@ class PayloadILP:
             self._interior_phase(loop, None, s.time_limit_s)
             loop.next_interior = 1  # not converged: again after the first LP
         if not stop_when_feasible and self._at_holding_bound(loop.current):
-            # nothing can carry more: no subproblem to solve
+            # nothing can carry more: no (further) subproblem to solve
             return self._finish(loop, "converged", AT_HOLDING_BOUND, False, start_clock)
         if not stop_when_feasible and self._interior_converged(loop):
             return self._finish(loop, "converged", INTERIOR_CONVERGED, False, start_clock)
@@ -738,7 +738,9 @@ class PayloadILP:
             self.warm
             and not stop_when_feasible
             and loop.phase == "payload"
+            and loop.interior_runs == 0
             and self._interior_available()
+            and not self._at_holding_bound(loop.current)  # nothing to gain: no phase
         )
 
     def _restores_by_interior(self, loop: _Loop, stop_when_feasible: bool) -> bool:

@@ -160,6 +160,18 @@ def test_loop_stops_when_an_iterate_reaches_the_holding_bound(ur5_task):
     assert "hold at rest" in result.message
 
 
+def test_a_warm_grid_at_the_holding_bound_needs_no_subproblem(ur5_task):
+    """robots/ur5.toml at its 100 nodes: the coarse grid's LP reaches the holding cap; the
+    requested grid starts from that answer, which already carries it: no subproblem there
+    (no interior-point phase either: nothing to gain)."""
+    result = loadcap.solve(ur5_task)
+    assert result.status == "converged", result.message
+    assert [g["nodes"] for g in result.grids] == [26, 100]
+    assert [g["subproblems"] for g in result.grids] == [1, 0]
+    assert all(h["nodes"] == 26 for h in result.history)
+    assert "hold at rest" in result.message
+
+
 @pytest.mark.parametrize("scheme", ["trapezoid", "euler"])
 def test_held_answer_is_capped_identically_for_both_schemes(ur5_task, scheme):
     """robots/ur5.toml is capped by holding at its goal, whatever the scheme."""
