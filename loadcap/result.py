@@ -312,9 +312,10 @@ class PayloadResult:
             kg = grid.get("payload_kg")
             added = grid.get("check_points_added")
             points = f" + {added} check points" if added else ""
+            count = grid.get("subproblems")
             return (
                 f"{grid.get('nodes')} nodes{points} ({grid.get('purpose', '?')}: "
-                f"{grid.get('subproblems')} subproblems, "
+                f"{count} subproblem{'' if count == 1 else 's'}, "
                 f"{math.nan if kg is None else kg:.4f} kg, {grid.get('status')}, "
                 f"{grid.get('time_s') or 0.0:.2f} s)"
             )

@@ -206,3 +206,15 @@ def test_from_json_refuses_what_is_not_a_result(tmp_path, text, words):
 def test_from_json_missing_file(tmp_path):
     with pytest.raises(loadcap.InputError, match="none.json.*does not exist"):
         PayloadResult.from_json(tmp_path / "none.json")
+
+
+def test_grid_line_counts_subproblems_in_words(seed_40):
+    """One subproblem is "1 subproblem" (a warm requested grid that its interior-point
+    phase alone finishes), any other count is plural."""
+    grids = [
+        dict(nodes=10, purpose="coarse", subproblems=11, payload_kg=86.0, status="converged"),
+        dict(nodes=40, purpose="requested", subproblems=1, payload_kg=86.4, status="converged"),
+    ]
+    (line,) = dataclasses.replace(seed_40[0], grids=grids).grid_lines()
+    assert "(coarse: 11 subproblems, " in line
+    assert "(requested: 1 subproblem, " in line
