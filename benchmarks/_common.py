@@ -27,9 +27,16 @@ UR5_TASK = ROBOTS / "ur5.toml"
 PANDA_TASK = ROBOTS / "panda.toml"
 
 
-def parse_args(description: str, argv: Sequence[str] | None) -> argparse.Namespace:
-    """``--quick`` and ``--out DIR`` (default ``benchmarks/results``)."""
+def parse_args(
+    description: str,
+    argv: Sequence[str] | None,
+    extra: Callable[[argparse.ArgumentParser], None] | None = None,
+) -> argparse.Namespace:
+    """``--quick`` and ``--out DIR`` (default ``benchmarks/results``); ``extra`` adds a
+    script's own options to the parser."""
     parser = argparse.ArgumentParser(description=description)
+    if extra is not None:
+        extra(parser)
     parser.add_argument(
         "--quick", action="store_true", help="a reduced set, well under 30 s (the tests run it)"
     )

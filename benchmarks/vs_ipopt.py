@@ -272,14 +272,23 @@ def _ipopt_fields(prefix: str, res: IpoptResult) -> dict:
     }
 
 
-def ipopt_row(task: loadcap.Task, held: bool) -> dict:
-    """IPOPT with the limits at nodes and midpoints, and at the nodes only."""
-    row = {}
-    for prefix, formulation in (
-        ("mid", Formulation(held_ends=held)),
-        ("nodes", Formulation.nodes_only(held_ends=held)),
-    ):
-        row.update(_ipopt_fields(prefix, solve_ipopt(task, formulation)))
+def fastest(runs: int, run: Callable[[], dict], wall_key: str) -> dict:
+    """The fields of the fastest of ``runs`` calls of ``run`` (by ``row[wall_key]``), with
+    every call's wall time under ``wall_key + "s"``: on a shared machine the least time is
+    the least disturbed one."""
+    results = [run() for _ in range(max(1, int(runs)))]
+    best = min(results, key=lambda r: r.get(wall_key, math.inf))
+    return dict(best, **{wall_key + "s": [r.get(wall_key, math.nan) for r in results]})
+
+
+def ipopt_row(task: loadcap.Task, held: bool, repeat: int = 1) -> dict:
+    """IPOPT with the limits at nodes and midpoints (once), and at the nodes only (the
+    fastest of ``repeat`` runs: the time ratio's denominator)."""
+    row = _ipopt_fields("mid", solve_ipopt(task, Formulation(held_ends=held)))
+    nodes_only = Formulation.nodes_only(held_ends=held)
+    row.update(
+        fastest(repeat, lambda: _ipopt_fields("nodes", solve_ipopt(task, nodes_only)), "nodes_wall")
+    )
     return row
 
 
@@ -327,9 +336,10 @@ def warm_cross_check_cache(task: loadcap.Task) -> None:
 
 
 def run_case(
-    case: Case, workdir: Path, has_ends: bool, timeout_s: float | None = None
+    case: Case, workdir: Path, has_ends: bool, timeout_s: float | None = None, repeat: int = 1
 ) -> dict[str, dict]:
-    """The row of each formulation (``classic`` only where its optimum differs)."""
+    """The row of each formulation (``classic`` only where its optimum differs); loadcap's
+    process and IPOPT's nodes-only solve are the fastest of ``repeat`` runs each."""
     task = case.task()
     warm_cross_check_cache(task)
     static = min(static_payload(task, task.start), static_payload(task, task.goal))
@@ -337,7 +347,7 @@ def run_case(
     rows = {}
     for name, held in FORMULATIONS.items():
         row = dict(base, formulation=name)
-        row.update(ipopt_row(task, held))
+        row.update(ipopt_row(task, held, repeat))
         if held:
             # the held optimum is capped by the static payload; equal means holding binds
             binds = row["mid_raw_payload"] >= static * (1 - SAME_ANSWER)
@@ -347,7 +357,10 @@ def run_case(
             if abs(row["mid_raw_payload"] - held_mid) <= SAME_ANSWER * max(1.0, abs(held_mid)):
                 break  # the static checks do not bind: the same problem's answer
         if has_ends or not held:
-            row.update(run_loadcap(task, held if has_ends else None, workdir, timeout_s))
+            ends = held if has_ends else None
+            row.update(
+                fastest(repeat, lambda e=ends: run_loadcap(task, e, workdir, timeout_s), "lc_wall")
+            )
             row.update(final_grid_row(task, held, row))
         else:
             row["lc_status"] = "n/a (no ends setting)"
@@ -466,8 +479,20 @@ def _summary(rows: Sequence[dict]) -> str:
     )
 
 
+def _repeat_option(parser) -> None:
+    parser.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        help="run loadcap's process and IPOPT's nodes-only solve this many times each and "
+        "keep the fastest (default %(default)s: single runs)",
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    args = _parse_args(__doc__.splitlines()[0], argv)
+    args = _parse_args(__doc__.splitlines()[0], argv, _repeat_option)
+    if args.repeat < 1:
+        raise SystemExit("vs_ipopt: --repeat must be a positive integer")
     cases = QUICK_CASES if args.quick else CASES
     report = Report("vs_ipopt", args.out, args.quick)
     has_ends = loadcap_has_ends()
@@ -494,7 +519,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         "*limited by holding* when IPOPT's held-ends optimum equals it. An IPOPT payload is "
         "shown with its status when IPOPT did not succeed or its answer violates a "
         "constraint by more than 1e-6. The machine is shared (2 cores, other jobs running): "
-        "times are single runs under the load printed at the end."
+        + (
+            "times are single runs under the load printed at the end."
+            if args.repeat == 1
+            else f"loadcap's process and IPOPT's nodes-only times are the fastest of "
+            f"{args.repeat} runs each (IPOPT with midpoints: one run), under the load "
+            "printed at the end."
+        )
     )
     report.add()
     report.add(
@@ -510,7 +541,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         # the cross-check model's cache, fresh for this run, shared with the loadcap processes
         os.environ["LOADCAP_CACHE_DIR"] = str(Path(tmp) / "hand-models")
         for case in cases:
-            rows = run_case(case, Path(tmp), has_ends, LOADCAP_TIMEOUT_S)
+            rows = run_case(case, Path(tmp), has_ends, LOADCAP_TIMEOUT_S, args.repeat)
             held_rows.append(rows["held"])
             if "classic" in rows:
                 classic_rows.append(rows["classic"])

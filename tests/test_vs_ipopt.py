@@ -275,3 +275,21 @@ def test_quick_run(tmp_path, capsys):
     assert len(tables) == 2
     assert column(tables[1], "task") == [module.QUICK_CASES[1].label]
     assert (tmp_path / "vs_ipopt-quick-held.csv").exists()
+
+
+def test_fastest_of_repeated_runs():
+    """``--repeat``: the fields of the fastest run are kept, every run's time is listed."""
+    module = load_script("vs_ipopt")
+    walls = iter([3.0, 1.0, 2.0])
+    calls = []
+
+    def run():
+        wall = next(walls)
+        calls.append(wall)
+        return {"lc_wall": wall, "lc_payload": 10.0 + wall}
+
+    row = module.fastest(3, run, "lc_wall")
+    assert calls == [3.0, 1.0, 2.0]
+    assert row["lc_wall"] == 1.0 and row["lc_payload"] == 11.0
+    assert row["lc_walls"] == [3.0, 1.0, 2.0]
+    assert module.fastest(1, lambda: {"lc_wall": 5.0}, "lc_wall")["lc_walls"] == [5.0]
