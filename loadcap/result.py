@@ -69,6 +69,11 @@ def _finite_or_none(x):
     return x
 
 
+def _counted(count, noun: str) -> str:
+    """``"1 LP"``, ``"3 LPs"``: ``count`` and ``noun``, plural unless the count is one."""
+    return f"{count} {noun}{'' if count == 1 else 's'}"
+
+
 @dataclass
 class PayloadResult:
     """Outcome of :func:`loadcap.solve`.
@@ -262,13 +267,13 @@ class PayloadResult:
         interior = phases.count("interior")
         second = phases.count("second-order")
         if not interior and not second:
-            return f"{self.iterations} LPs"
-        parts = [f"{len(phases) - interior - second} LPs"]
+            return _counted(self.iterations, "LP")
+        parts = [_counted(len(phases) - interior - second, "LP")]
         if interior:
-            parts.append(f"{interior} interior-point phase{'s' if interior > 1 else ''}")
+            parts.append(_counted(interior, "interior-point phase"))
         if second:
-            parts.append(f"{second} second-order steps")
-        return f"{self.iterations} subproblems ({', '.join(parts)})"
+            parts.append(_counted(second, "second-order step"))
+        return f"{_counted(self.iterations, 'subproblem')} ({', '.join(parts)})"
 
     def holding_lines(self) -> list[str]:
         """The summary's lines on holding the payload at rest at the ends."""
@@ -312,10 +317,9 @@ class PayloadResult:
             kg = grid.get("payload_kg")
             added = grid.get("check_points_added")
             points = f" + {added} check points" if added else ""
-            count = grid.get("subproblems")
             return (
                 f"{grid.get('nodes')} nodes{points} ({grid.get('purpose', '?')}: "
-                f"{count} subproblem{'' if count == 1 else 's'}, "
+                f"{_counted(grid.get('subproblems'), 'subproblem')}, "
                 f"{math.nan if kg is None else kg:.4f} kg, {grid.get('status')}, "
                 f"{grid.get('time_s') or 0.0:.2f} s)"
             )

@@ -210,7 +210,7 @@ def test_from_json_missing_file(tmp_path):
 
 def test_grid_line_counts_subproblems_in_words(seed_40):
     """One subproblem is "1 subproblem" (a warm requested grid that its interior-point
-    phase alone finishes), any other count is plural."""
+    phase alone finishes), any other count is plural; the iterations line likewise."""
     grids = [
         dict(nodes=10, purpose="coarse", subproblems=11, payload_kg=86.0, status="converged"),
         dict(nodes=40, purpose="requested", subproblems=1, payload_kg=86.4, status="converged"),
@@ -218,3 +218,9 @@ def test_grid_line_counts_subproblems_in_words(seed_40):
     (line,) = dataclasses.replace(seed_40[0], grids=grids).grid_lines()
     assert "(coarse: 11 subproblems, " in line
     assert "(requested: 1 subproblem, " in line
+    # the iterations line counts the same way
+    one = [dict(seed_40[0].history[0], phase="payload")]
+    assert dataclasses.replace(seed_40[0], history=one).iterations_text() == "1 LP"
+    mixed = one * 2 + [dict(one[0], phase="interior")]
+    text = dataclasses.replace(seed_40[0], history=mixed).iterations_text()
+    assert text == "3 subproblems (2 LPs, 1 interior-point phase)"
