@@ -43,7 +43,9 @@ curvature.  The step length comes from IPOPT's filter line search (Waechter & Bi
 a trial is taken when it lowers the infeasibility ``||c||_1`` or the barrier objective
 enough and no earlier pair dominates it; Armijo on the objective once nearly feasible),
 from the fraction to the boundary (0.995) of ``s`` and ``z``, with one second-order
-correction of the rows' curvature; a slack below its row's true slack is reset up to it.
+correction of the rows' curvature; before it, the step is corrected once by Mehrotra's term
+(the predicted ``ds dz`` kept in the complementarity, :data:`CORRECTOR`); a slack below
+its row's true slack is reset up to it.
 ``mu`` falls tenfold once its barrier problem is solved to ``10 mu``.  The answer is the
 closed-form payload of the last trajectory with the exact limits
 (:func:`loadcap.capacity.carried_at`), judged by the loop like any other step.
@@ -134,6 +136,15 @@ FORWARD_HESSIAN_MU = 1e-7
 ARMIJO = 1e-4
 #: the filter's margins (IPOPT's gamma_theta = gamma_phi)
 GAMMA = 1e-5
+#: each Newton step is corrected once for its complementarity's second-order term
+#: (Mehrotra's corrector, at the monotone rule's mu: :meth:`InteriorPoint._corrected`), one
+#: more back-substitution a step.  Measured, 14 cases (the benchmark's 8 motion-limited rows,
+#: 6 tasks on arms outside robots/), final-phase Newton steps without -> with: seed 20 -> 15,
+#: UR10 fast 45 -> 40, classic UR5 45 -> 38, Kinova 29 -> 23, xArm7 43 + 43 -> 39 + 38,
+#: Panda lift 35 -> 30, UR3 held 49 -> 38, UR3 free 80 (out of steps) -> 75 (converged);
+#: the classic Talos arm 19 -> 23 subproblems.  Correcting only when the step is cut by the
+#: boundary, or twice, did no better; IPOPT's default has no corrector
+CORRECTOR = True
 
 
 @dataclass
@@ -490,8 +501,7 @@ class InteriorPoint:
         if solved is None:
             return False
         dx, y_new, lu = solved
-        ds = -c - J @ dx
-        dz = it.mu / it.s - it.z - sigma * ds
+        dx, ds, dz, y_new = self._corrected(it, J, lu, rhs_x, rhs_y, sigma, c, dx, y_new)
         slope = float(gradient @ dx - it.mu * np.sum(ds / it.s))
         if not self._line_search(it, dx, ds, slope, J, sigma, lu):
             it.alpha = 0.0
@@ -503,6 +513,36 @@ class InteriorPoint:
         it.z = np.clip(z, centre / KAPPA_SIGMA, centre * KAPPA_SIGMA)
         it.y = y_new
         return True
+
+    def _corrected(self, it: _Iterate, J, lu, rhs_x, rhs_y, sigma, c, dx, y):
+        """The Newton step ``(dx, y)`` (of ``rhs_x, rhs_y``, factorisation ``lu``) completed
+        with ``(ds, dz)``; when :data:`CORRECTOR`, replaced by its correction
+        (:meth:`_correction`) if that goes at least as far before the boundary of ``s`` and
+        ``z``.  Returns ``(dx, ds, dz, y)``."""
+        ds = -c - J @ dx
+        dz = it.mu / it.s - it.z - sigma * ds
+        if not CORRECTOR:
+            return dx, ds, dz, y
+        corrected = self._correction(it, J, lu, rhs_x, rhs_y, sigma, c, ds, dz)
+        if corrected is None or _reach(it, *corrected[1:3]) < _reach(it, ds, dz):
+            return dx, ds, dz, y
+        return corrected
+
+    def _correction(self, it: _Iterate, J, lu, rhs_x, rhs_y, sigma, c, ds, dz):
+        """Mehrotra's corrector of the predicted step ``(ds, dz)``: ``(dx, ds, dz, y)`` or
+        None (not finite).
+
+        The step linearises ``(s + ds)(z + dz) = mu``, dropping ``ds dz``; the corrector
+        solves again with the predicted ``ds dz`` kept, ``z ds + s dz = mu - s z - ds dz``:
+        in the reduced system ``mu`` becomes the vector ``mu - ds dz``."""
+        target = it.mu - ds * dz
+        solution = lu.solve(np.concatenate([rhs_x + J.T @ (ds * dz / it.s), rhs_y]))
+        if not np.all(np.isfinite(solution)):
+            return None
+        dx_c = solution[: rhs_x.size]
+        ds_c = -c - J @ dx_c
+        dz_c = target / it.s - it.z - sigma * ds_c
+        return dx_c, ds_c, dz_c, solution[rhs_x.size :]
 
     def _blocks(self, it: _Iterate, U, states, m: float, sigma: np.ndarray, lin) -> np.ndarray:
         """Per check point blocks ``(C, L, L)`` of ``H_L + J_act^T Sigma J_act`` in the
@@ -698,6 +738,11 @@ def _stalled(trace: list, scale_m: float) -> bool:
     if last["infeasibility"] < 0.5 * first["infeasibility"]:
         return False  # still taking an excess back (an infeasible start)
     return last["payload_kg"] - first["payload_kg"] < STALL_GAIN * scale_m
+
+
+def _reach(it: _Iterate, ds: np.ndarray, dz: np.ndarray) -> float:
+    """How far a step ``(ds, dz)`` goes before the boundary of ``it.s`` and ``it.z``."""
+    return min(_fraction_to_boundary(it.s, ds), _fraction_to_boundary(it.z, dz))
 
 
 def _fraction_to_boundary(x: np.ndarray, dx: np.ndarray) -> float:

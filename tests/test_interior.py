@@ -325,3 +325,65 @@ def test_the_phase_ends_once_its_trajectory_carries_the_payload_bound():
     assert at_bound.ending == "at the bound"
     assert at_bound.iterations < free.iterations
     assert at_bound.payload_kg >= bound * (1 - interior.BOUND_GATE)
+
+
+def test_the_corrected_step_is_newtons_with_the_predicted_products_kept():
+    """Mehrotra's corrector (``interior._corrected``): the corrected step solves the
+    unreduced Newton equations with the complementarity target ``mu - ds dz`` of the
+    predicted step: stationarity ``(H + reg) dx + J^T (z + dz) + A^T y + grad = 0`` (the
+    reduced matrix with its ``J^T Sigma J`` part taken out by the rows' own Jacobian), the
+    rows' linearisation ``ds = -c - J dx`` and ``z ds + s dz = mu - s z - ds_p dz_p``, each
+    to 1e-9 of its terms' scale; it differs from the predictor, and the phase takes the one
+    of the two that goes further before the boundary."""
+    task, ilp, traj, current = _lp_start("robots/yang3dof.toml", 20, 3)
+    m = current.payload_kg
+    phase = _new_phase(task, ilp, traj)
+    phase._setup(traj, m, exact_rhs=False)
+    from loadcap import interior
+
+    it = phase._start(m, interior.MU0, None)
+    J, lin, states, m_now = phase.jacobian(it.d)
+    sigma = it.z / it.s
+    c = it.s - it.s_true
+    values = phase.newton.values(
+        phase._blocks(it, J.U, states, m_now, sigma, lin),
+        np.concatenate([sigma[phase.n_act :], phase.sigma_smoothing]),
+        phase._proximal_weights(it),
+    )
+    gradient = phase._gradient(it, it.d)
+    rhs_x = -gradient - J.T @ (it.mu / it.s + sigma * c)
+    rhs_y = phase.b - phase.A @ it.d
+    dx_p, y_p, lu = phase._newton(values, rhs_x, rhs_y, it)
+    ds_p = -c - J @ dx_p
+    dz_p = it.mu / it.s - it.z - sigma * ds_p
+    dx, ds, dz, y = phase._correction(it, J, lu, rhs_x, rhs_y, sigma, c, ds_p, dz_p)
+    assert np.max(np.abs(dx - dx_p)) > 1e-6 * np.max(np.abs(dx_p))
+    # the step taken: the one that goes further before the boundary of s and z
+    taken = phase._corrected(it, J, lu, rhs_x, rhs_y, sigma, c, dx_p, y_p)[0]
+    reach = [interior._reach(it, ds_p, dz_p), interior._reach(it, ds, dz)]
+    assert reach[0] != reach[1]
+    np.testing.assert_array_equal(taken, dx if reach[1] >= reach[0] else dx_p)
+    regularised = phase.newton.with_diagonal(values, it.delta * it.scale_m * phase.inv_scale2)
+    K = phase.newton.matrix(regularised)
+    N = dx.size
+    top = (K @ np.concatenate([dx, y]))[:N]  # (H + reg + J^T Sigma J) dx + A^T y
+    stationarity = top - J.T @ (sigma * (J @ dx)) + J.T @ (it.z + dz) + gradient
+    scale = np.max(np.abs(top)) + np.max(np.abs(J.T @ (it.z + dz))) + 1.0
+    assert np.max(np.abs(stationarity)) <= 1e-9 * scale
+    assert np.max(np.abs(ds + c + J @ dx)) <= 1e-12 * (1.0 + np.max(np.abs(ds)))
+    complementarity = it.z * ds + it.s * dz - (it.mu - it.s * it.z - ds_p * dz_p)
+    assert np.max(np.abs(complementarity)) <= 1e-9 * np.max(np.abs(it.s * it.z))
+
+
+def test_the_corrector_takes_fewer_newton_steps_to_the_same_answer(monkeypatch, seed_phase):
+    """The seed task's phase (40 nodes, after 8 LPs): with the corrector no more Newton
+    steps than without (measured 15 against 18), converged to the same payload (1e-6
+    relative)."""
+    from loadcap import interior
+
+    _, _, _, out = seed_phase
+    monkeypatch.setattr(interior, "CORRECTOR", False)
+    _, _, _, plain = _phase("robots/yang3dof.toml", 40, 8)
+    assert plain.ending == out.ending == "converged"
+    assert out.iterations < plain.iterations
+    assert out.payload_kg == pytest.approx(plain.payload_kg, rel=1e-6)
