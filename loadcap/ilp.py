@@ -87,6 +87,14 @@ INTERIOR_RESTORATION = 0.01
 #: by less than RESTORE_CREEP together (UR10 fast transfer at 26 nodes: 21 LPs at 0.5 % each)
 RESTORE_WINDOW = 3
 RESTORE_CREEP = 0.05
+#: ... or by less than RESTORE_CREEP_UNLOADED once the restoration carries no payload: the
+#: excess left is the motion's own, which a coarse grid's few nodes may not be able to remove
+#: (the UR10 fast transfer at 26 nodes: at zero payload from its 8th LP, then 10 LPs at ~7 %
+#: each, 19 -> 11 subproblems, the same answer; a UR3 transfer's restoration, which keeps a
+#: payload, is not cut: its finer grid, started from a worse iterate, took longer)
+RESTORE_CREEP_UNLOADED = 0.5
+#: a restoration LP's payload below this (kg) carries none (the LPs leave ~1e-7 kg)
+UNLOADED_KG = 1e-6
 #: an iterate within this relative distance of the holding bound carries it
 HOLDING_BOUND_RTOL = 1e-9
 INTERIOR_CONVERGED = (
@@ -877,15 +885,18 @@ class PayloadILP:
 
     def _restoration_creeps(self, loop: _Loop) -> bool:
         """The last :data:`RESTORE_WINDOW` restoration LPs, all accepted, cut the mean
-        violation by less than :data:`RESTORE_CREEP` (relative) together: on a coarse grid
-        the finer one is better placed to finish (a coarse grid proves nothing about it)."""
+        violation by less than :data:`RESTORE_CREEP` (relative) together, or by less than
+        :data:`RESTORE_CREEP_UNLOADED` while carrying no payload: on a coarse grid the finer
+        one is better placed to finish (a coarse grid proves nothing about it)."""
         recent = loop.history[-RESTORE_WINDOW - 1 :]
         if len(recent) <= RESTORE_WINDOW or any(
             r.phase != "restore" or not r.accepted for r in recent
         ):
             return False
+        unloaded = all(r.payload_kg <= UNLOADED_KG for r in recent)
+        creep = RESTORE_CREEP_UNLOADED if unloaded else RESTORE_CREEP
         first, last = recent[0].violation, recent[-1].violation
-        return first - last < RESTORE_CREEP * first
+        return first - last < creep * first
 
     def _at_holding_bound(self, it: Iterate) -> bool:
         """``it`` carries the holding bound (relative 1e-9) with every limit held and the

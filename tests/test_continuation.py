@@ -417,30 +417,36 @@ def test_an_interrupt_between_grids_keeps_the_coarse_answer(monkeypatch):
     assert len(result.t) == result.grids[0]["nodes"]
 
 
-def _restore_record(iteration: int, violation: float, accepted: bool = True):
+def _restore_record(iteration: int, violation: float, accepted: bool = True, payload=1.0):
     from loadcap.ilp import IterationRecord
 
     return IterationRecord(
-        iteration, "restore", 0.0, 1e-3, 1e-3, 1.0, accepted, 1.0, 0.1, violation, "Solved", 0.0
-    )
+        iteration, "restore", payload, 1e-3, 1e-3, 1.0, accepted, 1.0, 0.1, violation, "Solved",
+        0.0,
+    )  # fmt: skip
 
 
 @pytest.mark.parametrize(
-    ("violations", "accepted", "creeps"),
+    ("violations", "accepted", "payload", "creeps"),
     [
-        ([1.0, 0.99, 0.985, 0.98], True, True),  # 2 % over three LPs: creeping
-        ([1.0, 0.9, 0.8, 0.7], True, False),  # 30 %: still restoring
-        ([1.0, 0.99, 0.985, 0.98], False, False),  # a rejected LP: the trust region works
-        ([0.99, 0.985, 0.98], True, False),  # too few LPs to judge
+        ([1.0, 0.99, 0.985, 0.98], True, 1.0, True),  # 2 % over three LPs: creeping
+        ([1.0, 0.9, 0.8, 0.7], True, 1.0, False),  # 30 %: still restoring
+        ([1.0, 0.9, 0.8, 0.7], True, 0.0, True),  # 30 % with no payload left to shed
+        ([1.0, 0.9, 0.8, 0.7], True, 1e-7, True),  # none, to the LP's rounding
+        ([1.0, 0.9, 0.8, 0.7], True, 1e-3, False),  # 1 g is a payload
+        ([1.0, 0.7, 0.5, 0.4], True, 0.0, False),  # 60 % with none: still restoring
+        ([1.0, 0.99, 0.985, 0.98], False, 1.0, False),  # a rejected LP: the trust region works
+        ([0.99, 0.985, 0.98], True, 1.0, False),  # too few LPs to judge
     ],
 )
-def test_restoration_creeps_on_its_last_lps(violations, accepted, creeps):
-    from loadcap.ilp import RESTORE_CREEP, RESTORE_WINDOW, PayloadILP
+def test_restoration_creeps_on_its_last_lps(violations, accepted, payload, creeps):
+    from loadcap.ilp import RESTORE_CREEP, RESTORE_CREEP_UNLOADED, RESTORE_WINDOW, PayloadILP
 
-    history = [_restore_record(k + 1, v) for k, v in enumerate(violations)]
+    history = [_restore_record(k + 1, v, payload=payload) for k, v in enumerate(violations)]
     if not accepted:
         history[-2].accepted = False
-    assert RESTORE_WINDOW == 3 and RESTORE_CREEP == 0.05  # the cases above are cut for these
+    # the cases above are cut for these
+    assert (RESTORE_WINDOW, RESTORE_CREEP, RESTORE_CREEP_UNLOADED) == (3, 0.05, 0.5)
     loop = SimpleNamespace(history=history)
     assert PayloadILP._restoration_creeps(SimpleNamespace(), loop) is creeps
 
@@ -448,7 +454,8 @@ def test_restoration_creeps_on_its_last_lps(violations, accepted, creeps):
 @pytest.mark.slow
 def test_a_creeping_coarse_restoration_hands_over_to_the_requested_grid():
     """UR10 fast transfer (0.75 s, quick form): infeasible on the 26-node grid; its
-    restoration crept for 21 LPs at ~0.5 % each before it hands over. IPOPT on the same
+    restoration crept (measured: at zero payload from its 8th LP, ~7 % an LP) before it
+    hands over. IPOPT on the same
     100-node problem: 0.98622 kg (benchmarks/results/vs_ipopt.md): reached to 1e-4 by the
     exact solve (``interior_smoothing = 0``), and within 0.1 % below by the default one
     (measured 0.98580 kg: the smoothing term's price)."""
@@ -457,6 +464,6 @@ def test_a_creeping_coarse_restoration_hands_over_to_the_requested_grid():
         changes = {} if smoothing is None else {"interior_smoothing": smoothing}
         result = loadcap.solve(task.with_settings(**changes))
         coarse, requested = result.grids
-        assert coarse["status"] == "infeasible" and coarse["subproblems"] <= 20
+        assert coarse["status"] == "infeasible" and coarse["subproblems"] <= 12
         assert result.status == "converged"
         assert low <= result.payload_kg <= high, (smoothing, result.payload_kg)
