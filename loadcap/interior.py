@@ -45,8 +45,8 @@ enough and no earlier pair dominates it; Armijo on the objective once nearly fea
 from the fraction to the boundary (0.995) of ``s`` and ``z``, with one second-order
 correction of the rows' curvature; before it, the step is corrected once by Mehrotra's term
 (the predicted ``ds dz`` kept in the complementarity, :data:`CORRECTOR`); a slack below
-its row's true slack is reset up to it.
-``mu`` falls tenfold once its barrier problem is solved to ``10 mu``.  The answer is the
+its row's true slack is reset up to it.  ``mu`` falls tenfold once its barrier problem is
+solved to ``10 mu`` (a hundredfold near its end, :data:`MU_LATE`).  The answer is the
 closed-form payload of the last trajectory with the exact limits
 (:func:`loadcap.capacity.carried_at`), judged by the loop like any other step.
 """
@@ -88,6 +88,15 @@ MU0 = 1e-3
 #: the barrier parameter falls tenfold each time its problem is solved (a larger cut, as
 #: IPOPT's mu^1.5, stalled a UR5 transfer: the next barrier problem was too far away)
 MU_FACTOR = 0.1
+#: ... and a hundredfold once it is at most MU_LATE of the payload scale: there the active
+#: set has settled and each stage took 2-4 full Newton steps, so two decades a stage cost
+#: little more than one (a superlinear decrease, as IPOPT's mu^1.5 near its end).  Measured,
+#: 14 cases (benchmark rows, arms outside robots/), final-phase Newton steps: the same or
+#: fewer on all but one phase (xArm7 39 -> 40): classic UR5 38 -> 34, Panda 42 -> 40, Panda
+#: lift 30 -> 28, UR10 fast 42 -> 40, Talos arm 53 + 54 + 43 -> 50 + 48 + 40; payloads equal
+#: to 1e-4 kg
+MU_LATE = 1e-6
+MU_FACTOR_LATE = 0.01
 #: smallest regularisation (relative to the payload and the trust scales)
 DELTA_FLOOR = 1e-10
 #: weight of the proximal term (relative to the payload and the trust scales) in the phase's
@@ -394,7 +403,8 @@ class InteriorPoint:
                 break
             record = {"mu": it.mu, "kkt": kkt, "payload_kg": float(self.x0[0] + it.d[0])}
             if solved:
-                it.mu = max(floor, MU_FACTOR * it.mu)
+                late = it.mu <= MU_LATE * it.scale_m
+                it.mu = max(floor, (MU_FACTOR_LATE if late else MU_FACTOR) * it.mu)
                 it.filter = []  # a new barrier problem: IPOPT resets the filter
             if not self._step(it, J, states, m, lin):
                 ending = "singular" if it.alpha is None else "no acceptable step"

@@ -387,3 +387,22 @@ def test_the_corrector_takes_fewer_newton_steps_to_the_same_answer(monkeypatch, 
     assert plain.ending == out.ending == "converged"
     assert out.iterations < plain.iterations
     assert out.payload_kg == pytest.approx(plain.payload_kg, rel=1e-6)
+
+
+def test_the_barrier_parameter_falls_tenfold_then_a_hundredfold_near_the_end(seed_phase):
+    """The seed task's phase: consecutive barrier stages' ``mu`` fall by 10 while ``mu`` is
+    above ``MU_LATE`` of the payload scale, by 100 from there (the last cut may stop at the
+    floor, 1e-10 of the scale), each stage ending within ``KKT_FACTOR mu``."""
+    from loadcap import interior
+
+    _, _, _, out = seed_phase
+    stages = _stages(out.trace)
+    mus = [stage[0]["mu"] for stage in stages]
+    scale = max(1.0, out.trace[0]["payload_kg"])  # the phase's: its start's payload
+    floor = 1e-10 * scale
+    late = [m for m in mus[:-1] if m <= interior.MU_LATE * scale]
+    assert late, mus  # the phase went below MU_LATE
+    for before, after in zip(mus[:-1], mus[1:], strict=True):
+        expected = (0.01 if before <= interior.MU_LATE * scale else 0.1) * before
+        assert after == pytest.approx(max(expected, floor), rel=1e-12), mus
+    assert out.ending == "converged"
