@@ -496,16 +496,7 @@ class InteriorPoint:
         """One Newton step on the barrier problem from ``it`` (updated in place; ``J``,
         ``states``, ``m``, ``lin``: the rows' Jacobian (a RowJacobian), the check-point
         states, the payload and the linearisation there); False when no step was taken."""
-        sigma = it.z / it.s
-        c = it.s - it.s_true
-        values = self.newton.values(
-            self._blocks(it, J.U, states, m, sigma, lin),
-            np.concatenate([sigma[self.n_act :], self.sigma_smoothing]),
-            self._proximal_weights(it),
-        )
-        gradient = self._gradient(it, it.d)
-        rhs_x = -gradient - J.T @ (it.mu / it.s + sigma * c)
-        rhs_y = self.b - self.A @ it.d
+        values, gradient, rhs_x, rhs_y, sigma, c = self._newton_system(it, J, states, m, lin)
         it.alpha = None
         solved = self._newton(values, rhs_x, rhs_y, it)
         if solved is None:
@@ -523,6 +514,23 @@ class InteriorPoint:
         it.z = np.clip(z, centre / KAPPA_SIGMA, centre * KAPPA_SIGMA)
         it.y = y_new
         return True
+
+    def _newton_system(self, it: _Iterate, J, states, m: float, lin):
+        """The reduced Newton system at ``it`` (arguments as :meth:`_step`): ``(values,
+        gradient, rhs_x, rhs_y, sigma, c)``, the matrix's entries on the phase's pattern
+        (without the regularisation), the objective's gradient, both right-hand sides,
+        ``Sigma = z / s`` and the rows' residuals ``c = s - s_true``."""
+        sigma = it.z / it.s
+        c = it.s - it.s_true
+        values = self.newton.values(
+            self._blocks(it, J.U, states, m, sigma, lin),
+            np.concatenate([sigma[self.n_act :], self.sigma_smoothing]),
+            self._proximal_weights(it),
+        )
+        gradient = self._gradient(it, it.d)
+        rhs_x = -gradient - J.T @ (it.mu / it.s + sigma * c)
+        rhs_y = self.b - self.A @ it.d
+        return values, gradient, rhs_x, rhs_y, sigma, c
 
     def _corrected(self, it: _Iterate, J, lu, rhs_x, rhs_y, sigma, c, dx, y):
         """The Newton step ``(dx, y)`` (of ``rhs_x, rhs_y``, factorisation ``lu``) completed

@@ -343,16 +343,7 @@ def test_the_corrected_step_is_newtons_with_the_predicted_products_kept():
 
     it = phase._start(m, interior.MU0, None)
     J, lin, states, m_now = phase.jacobian(it.d)
-    sigma = it.z / it.s
-    c = it.s - it.s_true
-    values = phase.newton.values(
-        phase._blocks(it, J.U, states, m_now, sigma, lin),
-        np.concatenate([sigma[phase.n_act :], phase.sigma_smoothing]),
-        phase._proximal_weights(it),
-    )
-    gradient = phase._gradient(it, it.d)
-    rhs_x = -gradient - J.T @ (it.mu / it.s + sigma * c)
-    rhs_y = phase.b - phase.A @ it.d
+    values, gradient, rhs_x, rhs_y, sigma, c = phase._newton_system(it, J, states, m_now, lin)
     dx_p, y_p, lu = phase._newton(values, rhs_x, rhs_y, it)
     ds_p = -c - J @ dx_p
     dz_p = it.mu / it.s - it.z - sigma * ds_p
