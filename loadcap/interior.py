@@ -133,14 +133,17 @@ KAPPA_SIGMA = 1e10
 #: the phase asks whether its trajectory carries the payload bound (``carries_bound``, a
 #: closed-form evaluation) once its own payload is within this fraction of the bound
 BOUND_GATE = 1e-3
-#: while ``mu`` is above this (relative to the payload scale) the Hessian's position sweep
-#: takes forward differences (:func:`~loadcap.dynamics.second_order.lagrangian_hessian`:
-#: ``n + 1`` RNEA-derivative calls a check point instead of ``2 n``, ~1e-7 of the block's
-#: scale instead of ~1e-10): a barrier stage there is solved to ``KKT_FACTOR mu`` relative,
-#: at least 1e-6, far above that error.  Measured (classic UR5, Panda, xArm7 transfers, the
-#: seed task): the same Newton steps, payloads equal to 1e-10 kg; the UR5's 100-node phase
-#: 3.3-3.6 -> 2.5-2.8 s
-FORWARD_HESSIAN_MU = 1e-7
+#: the Hessian's position sweep takes forward differences at every step
+#: (:func:`~loadcap.dynamics.second_order.lagrangian_hessian`: ``n`` RNEA-derivative calls a
+#: check point, the linearisation being their base point, instead of ``2 n``; ~1e-7 of the
+#: block's scale instead of ~1e-10).  The KKT error is measured with exact first derivatives,
+#: so the Hessian's error changes only the step, by ~1e-7 of it: a contraction far below the
+#: barrier stages' (``mu / 10``, ``mu / 100``).  The phase used to keep the central differences once
+#: ``mu`` fell below 1e-7 of the payload scale; measured against that, 14 cases (the
+#: benchmark's 8 motion-limited rows, 6 tasks on arms outside robots/): the same Newton steps
+#: on every phase, payloads equal to 1e-4 kg; on the classic xArm7 transfer its 22 late
+#: Hessians took 35 ms each against 12.5 ms forward (0.5 s of its 6.9 s in the phase)
+FORWARD_HESSIAN = True
 #: sufficient decrease of the barrier objective (Armijo)
 ARMIJO = 1e-4
 #: the filter's margins (IPOPT's gamma_theta = gamma_phi)
@@ -569,8 +572,7 @@ class InteriorPoint:
         C = self.points.count
         lam = torque_multipliers(it.z[: self.n_act], np.arange(self.n_act), self.n_act, self.ct, C)
         q, v, a = states
-        forward = it.mu > FORWARD_HESSIAN_MU * it.scale_m  # see FORWARD_HESSIAN_MU
-        H = lagrangian_hessian(self.dynamics, q, v, a, lam, m, forward=forward, at=lin)
+        H = lagrangian_hessian(self.dynamics, q, v, a, lam, m, forward=FORWARD_HESSIAN, at=lin)
         Hm = payload_gradient(self.dynamics, q, v, a, lam)
         sigma_act = sigma[: self.n_act].reshape(C, *self.ct.shape)
         return lagrangian_blocks(H, Hm) + actuator_blocks(U, sigma_act, self.ct, self.cv)

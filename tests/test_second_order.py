@@ -133,7 +133,7 @@ def test_hessian_blocks_against_differences_of_the_first_derivatives(robot, rng)
 
 
 def test_forward_difference_hessian_against_the_same_reference(robot, rng):
-    """``forward=True`` (the interior-point phase's sweep while mu is large): every block
+    """``forward=True`` (the interior-point phase's sweep): every block
     against the fourth-order reference within 1e-6 of its scale (measured ~1e-7), and the
     blocks that do not come from the position sweep (a-a) as exact as the central ones."""
     dynamics = PinocchioDynamics(robot, PAYLOAD)
