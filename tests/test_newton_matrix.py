@@ -17,6 +17,7 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from loadcap import interior
 from loadcap.eqp import lagrangian_hessian_columns, torque_multipliers
 from loadcap.newton_matrix import actuator_blocks, extended_stencil, torque_gradients
 from loadcap.transcription import actuator_rows
@@ -69,7 +70,10 @@ def _reference_matrix(phase, J, states, m, z, s, diagonal):
 
 
 @pytest.mark.parametrize("path, nodes", TASKS)
-def test_pattern_values_equal_the_sparse_assembly(path, nodes):
+def test_pattern_values_equal_the_sparse_assembly(path, nodes, monkeypatch):
+    # the reference's Hessian takes central differences; so does the phase here (its
+    # default, forward differences, differs by ~1e-7 of the block: not what is tested)
+    monkeypatch.setattr(interior, "FORWARD_HESSIAN", False)
     phase, d, J, lin, states, m, z, s = _phase_at_random_duals(path, nodes)
 
     class Iterate:
@@ -77,7 +81,7 @@ def test_pattern_values_equal_the_sparse_assembly(path, nodes):
 
     it = Iterate()
     it.z, it.s = z, s
-    it.mu, it.scale_m = 0.0, 1.0  # mu at 0: the central-difference Hessian, as the reference
+    it.mu, it.scale_m = 0.0, 1.0
     sigma = z / s
     diagonal = 1e-3 * phase.inv_scale2
     assert phase.smoothing_weight > 0  # the default setting: its term is in the matrix
