@@ -21,8 +21,12 @@ Refinement (``max_refinements``, ``max_nodes``)
     ``max_nodes``), the answer interpolated onto it and solved again from there, and
     verified again; up to ``max_refinements`` times.  ``unverified`` is then reported only
     when the cap is reached (or when a check that a finer grid cannot fix fails: the
-    correction torques, the limits at the nodes).  The transcription's grids are uniform,
-    so the whole grid is refined rather than where the excess is.
+    correction torques, the limits at the nodes).  Before a whole grid is refined, up to
+    :data:`POINT_ROUNDS` rounds add check points where the dense grid found the excess, on
+    the same grid (``point_refinement``).  Either way the re-solve starts from the last
+    answer (interpolated onto a finer grid) and is *warm*, as the requested grid started
+    from a coarse answer is: its active set is known, so it opens with the interior-point
+    phase instead of LPs (:attr:`loadcap.ilp.PayloadILP.warm`).
 
 Interpolation (:func:`transfer`)
     The accelerations are sampled as the scheme implies them between the nodes (linear for
@@ -413,6 +417,20 @@ def refine_until_verified(
     ``runs`` gets one :class:`GridRun` per refinement, started from the last answer
     (:func:`warm_start`, or ``start_on(nodes)`` when nothing transfers); returns the verdict
     on the last.
+
+    Each re-solve is warm (opens with the interior-point phase) when its start is the answer
+    or at least :data:`WARM_WEIGHT` of it.  Measured against re-solves that opened with LPs
+    (these take 3-10 LPs before the phase, whose duals then centre it; the phase's steps
+    were about the same either way), 14 solves with refinements (benchmark tasks at 10-100
+    nodes, Z1 and Talos arms outside robots/ at 50 and 100): subproblems 23 -> 13 (the
+    classic UR5 held pose, 20 nodes), 36 -> 16 (the same at 10), 21 -> 13 (classic UR5, 25),
+    22 -> 13 (xArm7, 25), 16 -> 13 (xArm7, 100), 20 -> 16 (Z1, 100), 23 -> 16 (Talos, 100),
+    29 -> 18 (Talos, 50), 27 -> 13 (Z1, 50), 20 -> 15 (Panda lift, 25: 2e-4 higher);
+    payloads within 3e-5 relative but the Z1 at 50 nodes: 0.61 % lower (the LPs had
+    climbed to a better local optimum); the Panda transfer at 25 nodes 32 -> 33
+    subproblems (15 s against 24 s), verified on 49 nodes with check points added instead
+    of 97 nodes, 1.0 % lower; at 50 nodes the Panda and xArm7 transfers 0.03 % lower (one
+    more round of check points).
     """
     refinements = 0
     point_rounds = 0
@@ -432,7 +450,10 @@ def refine_until_verified(
                 nodes = runs[-1].nodes
                 added = run.add_check_points(nodes, times)
                 start = runs[-1].outcome.iterate.trajectory
-                runs.append(run(nodes, start, "refined", grid_settings(settings, nodes, "refined")))
+                # the answer itself, a few rows added: warm (see the docstring)
+                runs.append(
+                    run(nodes, start, "refined", grid_settings(settings, nodes, "refined"), True)
+                )
                 runs[-1].check_points_added = added
                 verdict = verify_run(runs[-1])
                 continue
@@ -444,7 +465,8 @@ def refine_until_verified(
         chosen = warm_start(runs[-1], finer, run, start_on)
         # nothing transfers: the refined grid starts afresh
         start = chosen[0] if chosen is not None else start_on(finer)
-        runs.append(run(finer, start, "refined", grid_settings(settings, finer, "refined")))
+        warm = chosen is not None and chosen[1] >= WARM_WEIGHT  # as between the grids
+        runs.append(run(finer, start, "refined", grid_settings(settings, finer, "refined"), warm))
         refinements += 1
         verdict = verify_run(runs[-1])
     added = runs[-1].check_points_added

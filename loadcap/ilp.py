@@ -323,15 +323,17 @@ class PayloadILP:
         #: a coarse grid of a continuation (its answer only starts the next grid): its
         #: restoration gives up once it creeps (:meth:`_restoration_creeps`)
         self.coarse = False
-        #: the start is the coarser grid's answer interpolated (the continuation's next grid;
-        #: or a blend at least continuation.WARM_WEIGHT of it):
-        #: its active set is known, so the interior-point phase starts at once when the start
-        #: holds its limits (:meth:`_starts_by_interior`), else after the first LP of the
-        #: payload phase, accepted or not.  Measured (session 5): the seed task's 100-node
-        #: grid spent 4 rejected LPs (1.65 s, the trust radius shrinking from its initial 0.5)
-        #: and the classic Panda transfer 6 accepted LPs (5.8 s, 30.2 -> 31.5 kg) before the
-        #: phase.  Not after check points were added (a refinement): there the LPs finish in
-        #: 2-3 steps, the phase (from mu0 again) took 30-80 (classic xArm7: 17 -> 45 s)
+        #: the start is another grid's answer (the continuation's next grid, a refined grid)
+        #: interpolated, or a blend at least continuation.WARM_WEIGHT of it, or the answer
+        #: itself with check points added: its active set is known, so the interior-point
+        #: phase starts at once when the start holds its limits (:meth:`_starts_by_interior`),
+        #: else after the first LP of the payload phase, accepted or not.  Measured (session
+        #: 5): the seed task's 100-node grid spent 4 rejected LPs (1.65 s, the trust radius
+        #: shrinking from its initial 0.5) and the classic Panda transfer 6 accepted LPs (5.8
+        #: s, 30.2 -> 31.5 kg) before the phase.  Refined grids were left out then (their LPs
+        #: finished in 2-3 steps, a phase from mu0 took 30-80); since the phase runs on them
+        #: after 3-10 LPs anyway (the loop ends on a converged phase), they are warm too: see
+        #: :func:`loadcap.continuation.refine_until_verified` for the measurements
         self.warm = False
         self._points: CheckPoints | None = None
         #: rows of the ends where the payload is held at rest (none in the classic form)

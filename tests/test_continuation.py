@@ -267,6 +267,44 @@ def test_refinement_makes_a_failing_grid_pass(seed_task):
     assert result.iterations == sum(g["subproblems"] for g in result.grids)
 
 
+def _records_of_grids(result) -> list[list[dict]]:
+    """The result's history cut into its grids' records (each grid's ``subproblems``)."""
+    out, k = [], 0
+    for g in result.grids:
+        out.append(result.history[k : k + g["subproblems"]])
+        k += g["subproblems"]
+    assert k == len(result.history)
+    return out
+
+
+def test_a_refined_grid_opens_with_the_interior_phase(seed_task):
+    """Refining the whole grid (no check points added), the re-solve starts from the answer
+    interpolated, which carries a payload: it is warm, as the requested grid started from a
+    coarse answer is, and opens with the interior-point phase (before, 7 LPs came first on
+    the 39-node grid here).  The seed task at 20 nodes solved exactly
+    (``interior_smoothing = 0``) exceeds a 0.5 % tolerance between the nodes until 77."""
+    result = loadcap.solve(
+        seed_task,
+        nodes=20,
+        dense_tolerance=0.005,
+        simulate=False,
+        interior_smoothing=0.0,
+        point_refinement=False,
+    )
+    assert result.status == "converged", result.message
+    assert [(g["nodes"], g["purpose"]) for g in result.grids][:2] == [
+        (20, "requested"),
+        (39, "refined"),
+    ]
+    requested, refined = _records_of_grids(result)[:2]
+    assert refined[0]["phase"] == "interior", refined
+    assert refined[0]["accepted"] and "converged" in refined[0]["lp_status"]
+    # measured 86.34 kg on 39 nodes against 85.90 on 20: the phase climbed, it did not only
+    # take the interpolated answer's excess back
+    assert refined[0]["payload_kg"] > result.grids[0]["payload_kg"] == requested[-1]["payload_kg"]
+    assert result.grids[-1]["verified"] is True
+
+
 def test_check_points_where_the_excess_is_make_the_same_grid_pass(seed_task):
     """The seed task at 20 nodes, solved exactly (``interior_smoothing = 0``: the answer
     rides the trapezoid's ringing), exceeds its limits between the check points by ~1.8 %
@@ -289,6 +327,8 @@ def test_check_points_where_the_excess_is_make_the_same_grid_pass(seed_task):
     assert first["verified"] is False and first["dense_use_max"] > 1.005
     assert last["verified"] is True and last["check_points_added"] >= 1
     assert "added check points" in result.message
+    # the re-solve starts from the answer itself: warm, the interior-point phase first
+    assert _records_of_grids(result)[-1][0]["phase"] == "interior"
     traj = loadcap.Trajectory(result.t, result.q, result.v, result.a, "trapezoid")
     dynamics = PinocchioDynamics(seed_task.robot, seed_task.payload)
     dense = traj.dense(10)
