@@ -540,8 +540,7 @@ class InteriorPoint:
         with ``(ds, dz)``; when :data:`CORRECTOR`, replaced by its correction
         (:meth:`_correction`) if that goes at least as far before the boundary of ``s`` and
         ``z``.  Returns ``(dx, ds, dz, y)``."""
-        ds = -c - J @ dx
-        dz = it.mu / it.s - it.z - sigma * ds
+        ds, dz = _completed(it, J, sigma, c, dx, it.mu)
         if not CORRECTOR:
             return dx, ds, dz, y
         corrected = self._correction(it, J, lu, rhs_x, rhs_y, sigma, c, ds, dz)
@@ -561,8 +560,7 @@ class InteriorPoint:
         if not np.all(np.isfinite(solution)):
             return None
         dx_c = solution[: rhs_x.size]
-        ds_c = -c - J @ dx_c
-        dz_c = target / it.s - it.z - sigma * ds_c
+        ds_c, dz_c = _completed(it, J, sigma, c, dx_c, target)
         return dx_c, ds_c, dz_c, solution[rhs_x.size :]
 
     def _blocks(self, it: _Iterate, U, states, m: float, sigma: np.ndarray, lin) -> np.ndarray:
@@ -758,6 +756,14 @@ def _stalled(trace: list, scale_m: float) -> bool:
     if last["infeasibility"] < 0.5 * first["infeasibility"]:
         return False  # still taking an excess back (an infeasible start)
     return last["payload_kg"] - first["payload_kg"] < STALL_GAIN * scale_m
+
+
+def _completed(it: _Iterate, J, sigma: np.ndarray, c: np.ndarray, dx: np.ndarray, target):
+    """``(ds, dz)`` of a Newton step ``dx``: the rows' linearisation ``ds = -c - J dx`` and
+    the complementarity ``z ds + s dz = target - s z`` (``target``: ``mu``, or the
+    corrector's vector ``mu - ds_p dz_p``)."""
+    ds = -c - J @ dx
+    return ds, target / it.s - it.z - sigma * ds
 
 
 def _reach(it: _Iterate, ds: np.ndarray, dz: np.ndarray) -> float:
