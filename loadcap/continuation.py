@@ -294,6 +294,12 @@ def warm_start(
     return chosen, weights[rank]
 
 
+def is_warm(chosen: tuple[Trajectory, float] | None) -> bool:
+    """Whether a :func:`warm_start` choice ``(start, weight)`` (or None) is warm: at least
+    :data:`WARM_WEIGHT` of the answer, so its active set is known."""
+    return chosen is not None and chosen[1] >= WARM_WEIGHT
+
+
 def closer_start(
     run: GridRun, nodes: int, solver: GridSolver, start_on: Callable[[int], Trajectory]
 ) -> Trajectory:
@@ -363,8 +369,8 @@ def solve_on_grids(
             start = None
             if current.status != "infeasible":
                 chosen = warm_start(current, schedule[j + 1], run, start_on)
-                start, weight = chosen if chosen is not None else (None, 0.0)
-                warm = weight >= WARM_WEIGHT
+                start = chosen[0] if chosen is not None else None
+                warm = is_warm(chosen)
             if start is None and not run.spent():
                 # a coarse grid proves nothing about a finer one: the requested grid starts
                 # afresh, or from the coarse grid's least violating iterate when that
@@ -465,8 +471,9 @@ def refine_until_verified(
         chosen = warm_start(runs[-1], finer, run, start_on)
         # nothing transfers: the refined grid starts afresh
         start = chosen[0] if chosen is not None else start_on(finer)
-        warm = chosen is not None and chosen[1] >= WARM_WEIGHT  # as between the grids
-        runs.append(run(finer, start, "refined", grid_settings(settings, finer, "refined"), warm))
+        runs.append(
+            run(finer, start, "refined", grid_settings(settings, finer, "refined"), is_warm(chosen))
+        )
         refinements += 1
         verdict = verify_run(runs[-1])
     added = runs[-1].check_points_added
